@@ -1,0 +1,1 @@
+# optional CUDA contact offload (issue 4): not yet built

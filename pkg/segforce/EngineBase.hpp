@@ -1,0 +1,171 @@
+// EngineBase: what every segforce engine shares to behave like one of YADE's own GlobalEngines:
+// a class name YADE's ClassFactory knows, Python attributes (keyword constructor, dict(), updateAttrs,
+// pickling) and validation when the attributes are set through the constructor.
+//
+// Attributes are defined once, as Python properties (PyEngineClass::attr); pySetAttr and pyDict go
+// through those same properties, so there is a single list of attributes per engine.
+#pragma once
+
+#include "Serialization.hpp"
+#include "abi/SelfCheck.hpp"
+#include "abi/YadeAbi.hpp"
+
+#include <boost/python/raw_function.hpp>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace segforce {
+
+namespace py = boost::python;
+using abi::Real;
+using abi::Vector3r;
+
+constexpr double g0 = 9.81;                                   // m/s^2, reference gravity for F-hat
+constexpr double NaN = std::numeric_limits<double>::quiet_NaN(); // "not set" for optional attributes
+constexpr double Inf = std::numeric_limits<double>::infinity();
+
+// Raised for bad attribute values; Boost.Python turns std::invalid_argument into Python's ValueError.
+struct BadAttribute : std::invalid_argument {
+	BadAttribute(const std::string& cls, const std::string& msg)
+	        : std::invalid_argument(cls + ": " + msg)
+	{
+	}
+};
+
+template <class Derived> class EngineBase : public yade::GlobalEngine {
+public:
+	std::string getClassName() const override { return Derived::pyName; }
+	std::string getBaseClassName(unsigned int i = 0) const override { return i == 0 ? "GlobalEngine" : ""; }
+	int         getBaseClassNumber() const override { return 1; }
+
+	// YADE calls these for updateAttrs() and unpickling; route them through the Python properties.
+	void pySetAttr(const std::string& key, const py::object& value) override
+	{
+		if (!isOwnAttribute(key)) return GlobalEngine::pySetAttr(key, value);
+		py::setattr(self(), key.c_str(), value);
+	}
+	py::dict pyDict() const override
+	{
+		py::dict   d = GlobalEngine::pyDict();
+		py::object s = const_cast<EngineBase*>(this)->self();
+		for (const auto& name : attributeNames())
+			d[name] = s.attr(name.c_str());
+		return d;
+	}
+	// Called by YADE after the keyword constructor and after loading a saved scene.
+	void callPostLoad() override
+	{
+		static_cast<Derived*>(this)->validate(false);
+		GlobalEngine::callPostLoad();
+	}
+
+	static std::vector<std::string>& attributeNames()
+	{
+		static std::vector<std::string> names;
+		return names;
+	}
+
+	// Throws BadAttribute naming this class.
+	[[noreturn]] static void reject(const std::string& msg) { throw BadAttribute(Derived::pyName, msg); }
+
+	template <class Archive> void serializeBase(Archive& ar)
+	{
+		// base_object of Derived (not of this intermediate class): Boost registers the Derived -> GlobalEngine
+		// cast it needs to save a shared_ptr<Engine> that points to a Derived.
+		ar& boost::serialization::make_nvp("GlobalEngine", boost::serialization::base_object<yade::GlobalEngine>(static_cast<Derived&>(*this)));
+	}
+
+private:
+	static bool isOwnAttribute(const std::string& key)
+	{
+		for (const auto& n : attributeNames())
+			if (n == key) return true;
+		return false;
+	}
+	py::object self() { return py::object(boost::static_pointer_cast<Derived>(shared_from_this())); }
+};
+
+// Registers Derived as a Python class deriving from YADE's GlobalEngine in the given scope (yade.wrapper).
+template <class Derived> class PyEngineClass {
+public:
+	using Class = py::class_<Derived, boost::shared_ptr<Derived>, py::bases<yade::GlobalEngine>, boost::noncopyable>;
+
+	PyEngineClass(const char* doc)
+	        : cls_(Derived::pyName, doc, py::no_init)
+	{
+		EngineBase<Derived>::attributeNames().clear();
+		cls_.def("__init__", py::raw_function(&construct, 1));
+	}
+
+	// A read-write attribute held by value (double, int, bool, std::string).
+	template <class M> PyEngineClass& attr(const char* name, M Derived::*member, const char* doc)
+	{
+		cls_.add_property(
+		        name,
+		        py::make_getter(member, py::return_value_policy<py::return_by_value>()),
+		        py::make_setter(member, py::return_value_policy<py::return_by_value>()),
+		        doc);
+		EngineBase<Derived>::attributeNames().push_back(name);
+		return *this;
+	}
+	// A read-write list of floats.
+	PyEngineClass& attr(const char* name, std::vector<double> Derived::*member, const char* doc)
+	{
+		auto get = [member](const Derived& e) {
+			py::list l;
+			for (double v : e.*member)
+				l.append(v);
+			return l;
+		};
+		auto set = [member](Derived& e, const py::object& seq) {
+			std::vector<double> v;
+			for (py::ssize_t i = 0, n = py::len(seq); i < n; ++i)
+				v.push_back(py::extract<double>(seq[i]));
+			e.*member = v;
+		};
+		cls_.add_property(
+		        name,
+		        py::make_function(get, py::default_call_policies(), boost::mpl::vector<py::list, const Derived&>()),
+		        py::make_function(set, py::default_call_policies(), boost::mpl::vector<void, Derived&, const py::object&>()),
+		        doc);
+		EngineBase<Derived>::attributeNames().push_back(name);
+		return *this;
+	}
+	Class& cls() { return cls_; }
+
+private:
+	Class cls_;
+
+	static boost::shared_ptr<Derived> makeDefault() { return boost::shared_ptr<Derived>(new Derived); }
+
+	// Derived(**kw): only keyword arguments, each an existing attribute; validated once all are set.
+	static py::object construct(py::tuple args, py::dict kw)
+	{
+		py::object self = args[0];
+		if (py::len(args) > 1) {
+			PyErr_SetString(PyExc_TypeError, (std::string(Derived::pyName) + " takes keyword arguments only").c_str());
+			py::throw_error_already_set();
+		}
+		static py::object* ctor = new py::object(py::make_constructor(&makeDefault)); // leaked: outlives Python
+		(*ctor)(self);
+		py::object cls   = self.attr("__class__");
+		py::list   items = kw.items();
+		for (py::ssize_t i = 0, n = py::len(items); i < n; ++i) {
+			std::string key = py::extract<std::string>(items[i][0]);
+			if (!PyObject_HasAttrString(cls.ptr(), key.c_str())) {
+				PyErr_SetString(PyExc_AttributeError, (std::string(Derived::pyName) + " has no attribute '" + key + "'").c_str());
+				py::throw_error_already_set();
+			}
+			py::setattr(self, key.c_str(), items[i][1]);
+		}
+		Derived& engine = py::extract<Derived&>(self);
+		engine.callPostLoad();
+		return py::object();
+	}
+};
+
+} // namespace segforce

@@ -1,0 +1,130 @@
+#include "VelocityProfileStabilizer.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace segforce {
+
+VelocityProfileStabilizer::Shape VelocityProfileStabilizer::shape() const
+{
+	if (profile == "linear") return Shape::linear;
+	if (profile == "exponential") return Shape::exponential;
+	if (profile == "parabolic") return Shape::parabolic;
+	if (profile == "table") return Shape::table;
+	reject("unknown profile '" + profile + "' (linear, exponential, parabolic or table)");
+}
+
+void VelocityProfileStabilizer::validate(bool complete) const
+{
+	const Shape s = shape();
+	if (!std::isfinite(U)) reject("U must be finite");
+	if (!std::isnan(H) && !(H > 0)) reject("H must be > 0 m, got " + std::to_string(H));
+	if (!std::isfinite(zBottom)) reject("zBottom must be finite");
+	if (!(kvTop >= 0) || !(kvBottom >= 0)) reject("kvTop and kvBottom must be >= 0 kg/s");
+	if (mask == 0) reject("mask = 0 selects no body");
+	if (s == Shape::exponential) {
+		if (!std::isnan(expK) && !std::isnan(expU0)) reject("give expK or expU0 for the exponential profile, not both");
+		if (!std::isnan(expU0) && !(expU0 > 0 && expU0 <= 1)) reject("expU0 = u(0)/U must lie in (0, 1], got " + std::to_string(expU0));
+		if (!std::isnan(expK) && !std::isfinite(expK)) reject("expK must be finite");
+		if (complete && std::isnan(expK) && std::isnan(expU0)) reject("the exponential profile needs expK or expU0 = u(0)/U");
+	}
+	if (s == Shape::table) {
+		if (zTable.size() != uTable.size()) reject("zTable and uTable must have the same length");
+		for (std::size_t i = 1; i < zTable.size(); ++i)
+			if (!(zTable[i] > zTable[i - 1])) reject("zTable must be strictly increasing (entry " + std::to_string(i) + ")");
+		if (complete && zTable.size() < 2) reject("the table profile needs at least two points");
+	} else if (complete && std::isnan(H))
+		reject("the " + profile + " profile needs the gap height H [m]");
+}
+
+double VelocityProfileStabilizer::velocityAt(double z) const
+{
+	const double zeta = z - zBottom;
+	const Shape  s    = shape();
+	if (s == Shape::table) {
+		if (zTable.empty()) return 0;
+		if (zeta <= zTable.front()) return uTable.front();
+		if (zeta >= zTable.back()) return uTable.back();
+		const std::size_t j = std::upper_bound(zTable.begin(), zTable.end(), zeta) - zTable.begin();
+		const double      w = (zeta - zTable[j - 1]) / (zTable[j] - zTable[j - 1]);
+		return uTable[j - 1] + w * (uTable[j] - uTable[j - 1]);
+	}
+	const double x = std::min(1., std::max(0., zeta / H));
+	switch (s) {
+		case Shape::linear: return U * x;
+		case Shape::exponential: return U * std::exp(exponent() * (x - 1));
+		default: return 4 * U * (x - x * x); // parabolic
+	}
+}
+
+double VelocityProfileStabilizer::gainAt(double z) const
+{
+	if (kvTop == kvBottom) return kvTop;
+	double lo = 0, hi = H;
+	if (std::isnan(H) && !zTable.empty()) lo = zTable.front(), hi = zTable.back();
+	const double x = std::min(1., std::max(0., (z - zBottom - lo) / (hi - lo)));
+	return kvBottom + (kvTop - kvBottom) * x;
+}
+
+void VelocityProfileStabilizer::action()
+{
+	abi::requireVerified(pyName);
+	if (bodySlots_ == 0) validate(true);
+	if (abi::bodySlots(scene) != bodySlots_) {
+		abi::collectSpheres(scene, mask, spheres_);
+		bodySlots_ = abi::bodySlots(scene);
+	}
+	const int  n    = int(spheres_.size());
+	const int  nt   = std::max(1, std::min(ompThreads > 0 ? ompThreads : omp_get_max_threads(), omp_get_max_threads()));
+	const bool par  = n > 4000 && nt > 1;
+#pragma omp parallel for schedule(static) num_threads(nt) if (par)
+	for (int i = 0; i < n; ++i) {
+		const int       id = spheres_[i].id;
+		const Vector3r& p  = abi::pos(scene, id);
+		const double    fx = gainAt(p[2]) * (velocityAt(p[2]) - abi::vel(scene, id)[0]);
+		abi::addForce(scene, id, Vector3r(fx, 0, 0));
+	}
+}
+
+template <class Archive> void VelocityProfileStabilizer::serialize(Archive& ar, unsigned int)
+{
+	serializeBase(ar);
+	ar& SEGFORCE_NVP(profile);
+	serializeReal(ar, "U", U);
+	serializeReal(ar, "H", H);
+	serializeReal(ar, "zBottom", zBottom);
+	serializeReal(ar, "expK", expK);
+	serializeReal(ar, "expU0", expU0);
+	ar& SEGFORCE_NVP(zTable) & SEGFORCE_NVP(uTable);
+	serializeReal(ar, "kvTop", kvTop);
+	serializeReal(ar, "kvBottom", kvBottom);
+	ar& SEGFORCE_NVP(mask);
+}
+
+void VelocityProfileStabilizer::pyRegisterClass(py::object scope)
+{
+	if (!abi::admitPythonClass(pyName)) return;
+	py::scope                                 inScope(scope);
+	PyEngineClass<VelocityProfileStabilizer> c(
+	        "Imposes a streamwise velocity profile u(z) with the force k_v(z) [u(z) - u_x] in x on every participating sphere "
+	        "at every step (linear, exponential, parabolic or tabulated profile). SI units.");
+	c.attr("profile", &VelocityProfileStabilizer::profile, "'linear' (U zeta/H), 'exponential' (U exp(expK (zeta/H-1))), 'parabolic' (4U(zeta/H-zeta^2/H^2)) or 'table'.")
+	        .attr("U", &VelocityProfileStabilizer::U, "Velocity scale U [m/s].")
+	        .attr("H", &VelocityProfileStabilizer::H, "Gap height H [m] (analytic profiles; zeta = z - zBottom is clamped to [0, H]).")
+	        .attr("zBottom", &VelocityProfileStabilizer::zBottom, "Height of zeta = 0 [m].")
+	        .attr("expK", &VelocityProfileStabilizer::expK, "Exponent k of the exponential profile (or give expU0).")
+	        .attr("expU0", &VelocityProfileStabilizer::expU0, "u(0)/U of the exponential profile, in (0, 1]; sets k = -ln(expU0).")
+	        .attr("zTable", &VelocityProfileStabilizer::zTable, "Heights zeta of the tabulated profile [m], strictly increasing.")
+	        .attr("uTable", &VelocityProfileStabilizer::uTable, "Velocities of the tabulated profile [m/s].")
+	        .attr("kvTop", &VelocityProfileStabilizer::kvTop, "Gain k_v at zeta = H [kg/s].")
+	        .attr("kvBottom", &VelocityProfileStabilizer::kvBottom, "Gain k_v at zeta = 0 [kg/s].")
+	        .attr("mask", &VelocityProfileStabilizer::mask, "Only dynamic stand-alone spheres with groupMask & mask != 0 take part.");
+	c.cls().def("velocityAt", &VelocityProfileStabilizer::velocityAt, py::arg("z"), "Imposed velocity u at height z [m/s].")
+	        .def("gainAt", &VelocityProfileStabilizer::gainAt, py::arg("z"), "Gain k_v at height z [kg/s].");
+}
+
+} // namespace segforce
+
+BOOST_CLASS_EXPORT_IMPLEMENT(segforce::VelocityProfileStabilizer)
