@@ -17,7 +17,7 @@ function(segforce_plugin target prefix)
   target_compile_definitions(${target} PRIVATE EIGEN_DONT_ALIGN EIGEN_DONT_VECTORIZE ${ARGN})
   target_compile_options(${target} PRIVATE -Wall -Wextra -fno-strict-aliasing)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(${target} PRIVATE ${YADE_LIBDIR}/libyade.so Boost::python${Python3_VERSION_MAJOR}${Python3_VERSION_MINOR}
+  target_link_libraries(${target} PRIVATE segforce_model ${YADE_LIBDIR}/libyade.so Boost::python${Python3_VERSION_MAJOR}${Python3_VERSION_MINOR}
     Boost::serialization Python3::Python Eigen3::Eigen OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
   set_target_properties(${target} PROPERTIES OUTPUT_NAME segforce LIBRARY_OUTPUT_DIRECTORY ${libdir}
     BUILD_RPATH ${YADE_LIBDIR})

@@ -12,6 +12,10 @@
 
 #include <boost/python/raw_function.hpp>
 
+#include <omp.h>
+
+#include <algorithm>
+
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -71,6 +75,10 @@ public:
 
 	// Throws BadAttribute naming this class.
 	[[noreturn]] static void reject(const std::string& msg) { throw BadAttribute(Derived::pyName, msg); }
+
+	// Threads for this engine's parallel loops: Engine::ompThreads if set, never more than YADE's
+	// ForceContainer has per-thread buffers for (omp_get_max_threads() at its construction).
+	int threads() const { return std::max(1, std::min(ompThreads > 0 ? ompThreads : omp_get_max_threads(), omp_get_max_threads())); }
 
 	template <class Archive> void serializeBase(Archive& ar)
 	{

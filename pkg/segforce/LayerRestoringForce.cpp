@@ -1,7 +1,5 @@
 #include "LayerRestoringForce.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 
@@ -25,7 +23,7 @@ bool LayerRestoringForce::isLarge(const abi::SphereBody& b) const { return large
 
 void LayerRestoringForce::assign()
 {
-	std::vector<abi::SphereBody> spheres;
+	std::vector<abi::SphereBody>& spheres = spheres_;
 	abi::collectSpheres(scene, mask, spheres);
 	if (spheres.empty()) reject("no dynamic stand-alone sphere matches mask " + std::to_string(mask));
 
@@ -42,7 +40,7 @@ void LayerRestoringForce::assign()
 		if (std::isnan(zBottom)) {
 			z0_ = Inf;
 			for (const auto& b : spheres)
-				z0_ = std::min(z0_, abi::pos(scene, b.id)[2] - b.radius);
+				z0_ = std::min(z0_, abi::pos(b)[2] - b.radius);
 		} else
 			z0_ = zBottom;
 	}
@@ -54,7 +52,7 @@ void LayerRestoringForce::assign()
 		id_[i]    = spheres[i].id;
 		large_[i] = isLarge(spheres[i]);
 		mass_[i]  = spheres[i].mass;
-		layer_[i] = std::max(0, int(std::floor((abi::pos(scene, id_[i])[2] - z0_) / h_)));
+		layer_[i] = std::max(0, int(std::floor((abi::pos(spheres[i])[2] - z0_) / h_)));
 		nLayers   = std::max(nLayers, layer_[i] + 1);
 	}
 	nL_.assign(nLayers, 0), nS_.assign(nLayers, 0);
@@ -82,7 +80,7 @@ void LayerRestoringForce::computeForces()
 {
 	const int    nLayers = int(nL_.size());
 	const int    n       = int(id_.size());
-	const int    nt      = std::max(1, std::min(ompThreads > 0 ? ompThreads : omp_get_max_threads(), omp_get_max_threads()));
+	const int    nt      = threads();
 	const bool   par     = n > 4000 && nt > 1;
 	const int    used    = par ? nt : 1;
 	// Per-thread partial sums of z (species-major), reduced in thread order: deterministic for a given
@@ -94,12 +92,11 @@ void LayerRestoringForce::computeForces()
 		double* local = &partial[std::size_t(omp_get_thread_num()) * 2 * nLayers];
 #pragma omp for schedule(static)
 		for (int i = 0; i < n; ++i) {
-			const yade::Body* b = abi::body(scene, id_[i]);
-			if (!b) {
-				missing = id_[i];
+			if (abi::erased(scene, spheres_[i])) {
+				missing = spheres_[i].id;
 				continue;
 			}
-			local[2 * layer_[i] + large_[i]] += abi::pos(scene, id_[i])[2];
+			local[2 * layer_[i] + large_[i]] += abi::pos(spheres_[i])[2];
 		}
 	}
 	if (missing >= 0)
@@ -144,6 +141,14 @@ void LayerRestoringForce::sample()
 	nextSample_ = avgStart + (std::floor((t - avgStart) / samplePeriod) + 1) * samplePeriod;
 }
 
+void LayerRestoringForce::restoreSpheres()
+{
+	spheres_.resize(id_.size());
+	for (std::size_t i = 0; i < id_.size(); ++i)
+		if (!abi::sphereBody(scene, id_[i], spheres_[i]))
+			throw std::runtime_error(std::string(pyName) + ": body #" + std::to_string(id_[i]) + " of a layer is no longer a dynamic sphere");
+}
+
 void LayerRestoringForce::action()
 {
 	abi::requireVerified(pyName);
@@ -159,7 +164,8 @@ void LayerRestoringForce::action()
 	} else if (!reassigned_ && t >= reassignAt) {
 		assign();
 		reassigned_ = true;
-	}
+	} else if (spheres_.size() != id_.size())
+		restoreSpheres(); // after O.load
 	computeForces();
 	sample();
 }

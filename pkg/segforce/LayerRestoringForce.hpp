@@ -60,11 +60,13 @@ private:
 	std::vector<long>   samples_;
 	std::vector<double> sumFl_, sumFl2_, sumFs_, sumFs2_, sumResL_, sumResS_, sumZ_;
 
-	// scratch, per step (not saved)
-	std::vector<double> resL_, resS_, zMean_;
+	// derived, not saved: the members' SphereBody (rebuilt from id_ after O.load); scratch of each step
+	std::vector<abi::SphereBody> spheres_;
+	std::vector<double>          resL_, resS_, zMean_;
 
 	bool   isLarge(const abi::SphereBody& b) const;
 	void   assign();
+	void   restoreSpheres();
 	void   computeForces();
 	void   sample();
 	double cosTheta() const { return -gz_ / g0; }

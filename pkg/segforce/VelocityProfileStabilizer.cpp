@@ -1,62 +1,67 @@
 #include "VelocityProfileStabilizer.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 
 namespace segforce {
 
-VelocityProfileStabilizer::Shape VelocityProfileStabilizer::shape() const
+bool VelocityProfileStabilizer::isTable() const
 {
-	if (profile == "linear") return Shape::linear;
-	if (profile == "exponential") return Shape::exponential;
-	if (profile == "parabolic") return Shape::parabolic;
-	if (profile == "table") return Shape::table;
+	if (profile == "table") return true;
+	if (profile == "linear" || profile == "exponential" || profile == "parabolic") return false;
 	reject("unknown profile '" + profile + "' (linear, exponential, parabolic or table)");
+}
+
+model::VelocityProfile VelocityProfileStabilizer::analytic() const
+{
+	if (std::isnan(H)) reject("the " + profile + " profile needs the gap height H [m]");
+	if (profile == "linear") return model::VelocityProfile::linear(U, H);
+	if (profile == "parabolic") return model::VelocityProfile::parabolic(U, H);
+	if (std::isnan(expK) && std::isnan(expU0)) reject("the exponential profile needs expK or expU0 = u(0)/U");
+	return std::isnan(expK) ? model::VelocityProfile::exponentialWithSlip(U, H, expU0) : model::VelocityProfile::exponential(U, H, expK);
 }
 
 void VelocityProfileStabilizer::validate(bool complete) const
 {
-	const Shape s = shape();
+	const bool table = isTable();
 	if (!std::isfinite(U)) reject("U must be finite");
 	if (!std::isnan(H) && !(H > 0)) reject("H must be > 0 m, got " + std::to_string(H));
 	if (!std::isfinite(zBottom)) reject("zBottom must be finite");
 	if (!(kvTop >= 0) || !(kvBottom >= 0)) reject("kvTop and kvBottom must be >= 0 kg/s");
 	if (mask == 0) reject("mask = 0 selects no body");
-	if (s == Shape::exponential) {
+	if (profile == "exponential") {
 		if (!std::isnan(expK) && !std::isnan(expU0)) reject("give expK or expU0 for the exponential profile, not both");
 		if (!std::isnan(expU0) && !(expU0 > 0 && expU0 <= 1)) reject("expU0 = u(0)/U must lie in (0, 1], got " + std::to_string(expU0));
 		if (!std::isnan(expK) && !std::isfinite(expK)) reject("expK must be finite");
-		if (complete && std::isnan(expK) && std::isnan(expU0)) reject("the exponential profile needs expK or expU0 = u(0)/U");
 	}
-	if (s == Shape::table) {
+	if (table) {
 		if (zTable.size() != uTable.size()) reject("zTable and uTable must have the same length");
 		for (std::size_t i = 1; i < zTable.size(); ++i)
 			if (!(zTable[i] > zTable[i - 1])) reject("zTable must be strictly increasing (entry " + std::to_string(i) + ")");
 		if (complete && zTable.size() < 2) reject("the table profile needs at least two points");
-	} else if (complete && std::isnan(H))
-		reject("the " + profile + " profile needs the gap height H [m]");
+	} else if (complete)
+		analytic();
 }
 
-double VelocityProfileStabilizer::velocityAt(double z) const
+double VelocityProfileStabilizer::velocity(const model::VelocityProfile* u, double z) const
 {
 	const double zeta = z - zBottom;
-	const Shape  s    = shape();
-	if (s == Shape::table) {
+	if (!u) {
 		if (zTable.empty()) return 0;
-		if (zeta <= zTable.front()) return uTable.front();
+		if (!(zeta > zTable.front())) return uTable.front(); // also NaN
 		if (zeta >= zTable.back()) return uTable.back();
 		const std::size_t j = std::upper_bound(zTable.begin(), zTable.end(), zeta) - zTable.begin();
 		const double      w = (zeta - zTable[j - 1]) / (zTable[j] - zTable[j - 1]);
 		return uTable[j - 1] + w * (uTable[j] - uTable[j - 1]);
 	}
-	const double x = std::min(1., std::max(0., zeta / H));
-	switch (s) {
-		case Shape::linear: return U * x;
-		case Shape::exponential: return U * std::exp(exponent() * (x - 1));
-		default: return 4 * U * (x - x * x); // parabolic
-	}
+	return u->velocity(std::min(H, std::max(0., zeta))); // finite even for a NaN z
+}
+
+double VelocityProfileStabilizer::velocityAt(double z) const
+{
+	if (isTable()) return velocity(nullptr, z);
+	const model::VelocityProfile u = analytic();
+	return velocity(&u, z);
 }
 
 double VelocityProfileStabilizer::gainAt(double z) const
@@ -71,20 +76,23 @@ double VelocityProfileStabilizer::gainAt(double z) const
 void VelocityProfileStabilizer::action()
 {
 	abi::requireVerified(pyName);
-	if (bodySlots_ == 0) validate(true);
+	validate(true); // attributes may change between steps (a ramp of U, say): cheap, so every step
+	const bool                   table = isTable();
+	const model::VelocityProfile u     = table ? model::VelocityProfile {} : analytic();
 	if (abi::bodySlots(scene) != bodySlots_) {
 		abi::collectSpheres(scene, mask, spheres_);
 		bodySlots_ = abi::bodySlots(scene);
 	}
 	const int  n    = int(spheres_.size());
-	const int  nt   = std::max(1, std::min(ompThreads > 0 ? ompThreads : omp_get_max_threads(), omp_get_max_threads()));
+	const int    nt      = threads();
 	const bool par  = n > 4000 && nt > 1;
 #pragma omp parallel for schedule(static) num_threads(nt) if (par)
 	for (int i = 0; i < n; ++i) {
-		const int       id = spheres_[i].id;
-		const Vector3r& p  = abi::pos(scene, id);
-		const double    fx = gainAt(p[2]) * (velocityAt(p[2]) - abi::vel(scene, id)[0]);
-		abi::addForce(scene, id, Vector3r(fx, 0, 0));
+		const abi::SphereBody& b = spheres_[i];
+		if (abi::erased(scene, b)) continue; // since the list was made
+		const double z  = abi::pos(b)[2];
+		const double fx = gainAt(z) * (velocity(table ? nullptr : &u, z) - abi::vel(b)[0]);
+		abi::addForce(scene, b.id, Vector3r(fx, 0, 0));
 	}
 }
 

@@ -12,6 +12,7 @@
 #pragma once
 
 #include "EngineBase.hpp"
+#include "SegregationModel.hpp"
 
 namespace segforce {
 
@@ -41,9 +42,13 @@ public:
 	template <class Archive> void serialize(Archive& ar, unsigned int);
 
 private:
-	enum class Shape { linear, exponential, parabolic, table };
-	Shape  shape() const;
-	double exponent() const { return std::isnan(expK) ? -std::log(expU0) : expK; }
+	// The analytic profiles are the model's imposed profiles (segforce::model), so that the stabilizer
+	// imposes exactly what the model's imposed-profile prediction assumes.
+	bool                   isTable() const;
+	model::VelocityProfile analytic() const; // throws BadAttribute
+	// u at z from the table (u == nullptr) or from an analytic profile
+	double                 velocity(const model::VelocityProfile* u, double z) const;
+
 
 	// Participating spheres, rebuilt when bodies are added or removed (derived state, not saved).
 	std::vector<abi::SphereBody> spheres_;

@@ -20,19 +20,24 @@ Real sphereRadius(const yade::Scene* s, int id)
 	return reinterpret_cast<const yade::SphereView*>(b->shape.get())->radius;
 }
 
+bool sphereBody(const yade::Scene* s, int id, SphereBody& out)
+{
+	if (id < 0 || std::size_t(id) >= s->bodies->body.size()) return false;
+	const yade::Body* b = s->bodies->body[id].get();
+	if (!b || !b->shape || !b->state) return false;
+	if (b->clumpId != -1) return false;                                  // clumps and their members: walls
+	if (b->state->blockedDOFs == yade::StateView::DOF_ALL) return false; // not dynamic
+	if (!isSphere(b->shape.get())) return false;
+	out = { id, b->groupMask, reinterpret_cast<const yade::SphereView*>(b->shape.get())->radius, b->state->mass, b->state };
+	return true;
+}
+
 void collectSpheres(const yade::Scene* s, int mask, std::vector<SphereBody>& out)
 {
 	out.clear();
-	const auto& bodies = s->bodies->body;
-	for (std::size_t id = 0; id < bodies.size(); ++id) {
-		const yade::Body* b = bodies[id].get();
-		if (!b || !b->shape || !b->state) continue;
-		if (b->clumpId != -1) continue;                                        // clumps and their members: walls
-		if (b->state->blockedDOFs == yade::StateView::DOF_ALL) continue;       // not dynamic
-		if ((b->groupMask & mask) == 0) continue;
-		if (!isSphere(b->shape.get())) continue;
-		out.push_back({ int(id), b->groupMask, reinterpret_cast<const yade::SphereView*>(b->shape.get())->radius, b->state->mass });
-	}
+	SphereBody b;
+	for (std::size_t id = 0; id < s->bodies->body.size(); ++id)
+		if (sphereBody(s, int(id), b) && (b.mask & mask) != 0) out.push_back(b);
 }
 
 Real newtonGravityZ(const yade::Scene* s)

@@ -328,12 +328,15 @@ namespace segforce { namespace abi {
 using yade::Real;
 using yade::Vector3r;
 
-// A body the engines may act on: a dynamic, stand-alone sphere. Cached per body at (re)assignment time.
+// A body the engines may act on: a dynamic, stand-alone sphere. Cached per body when an engine (re)collects
+// its spheres; holding its State (shared with YADE) makes per-step reads one indirection and keeps them safe
+// even if the body is erased meanwhile (see erased()).
 struct SphereBody {
-	int  id;
-	int  mask;
-	Real radius; // m
-	Real mass;   // kg
+	int                                       id;
+	int                                       mask;
+	Real                                      radius; // m
+	Real                                      mass;   // kg
+	boost::shared_ptr<const yade::StateView> state;
 };
 
 inline std::size_t bodySlots(const yade::Scene* s) { return s->bodies->body.size(); }
@@ -356,8 +359,15 @@ inline bool isPeriodic(const yade::Scene* s) { return s->isPeriodic; }
 // Edge lengths of the periodic cell [m] (segforce's flows use orthogonal, unsheared cells).
 inline const Vector3r& cellSize(const yade::Scene* s) { return s->cell->size; }
 
-// Fill `out` with the dynamic stand-alone spheres whose groupMask shares a bit with `mask`.
+// Fill `out` with the dynamic stand-alone spheres whose groupMask shares a bit with `mask`, by increasing id.
 void collectSpheres(const yade::Scene* s, int mask, std::vector<SphereBody>& out);
+// The SphereBody of body id, if it is a dynamic stand-alone sphere (used to rebuild lists after O.load).
+bool sphereBody(const yade::Scene* s, int id, SphereBody& out);
+
+inline const Vector3r& pos(const SphereBody& b) { return b.state->pos; }
+inline const Vector3r& vel(const SphereBody& b) { return b.state->vel; }
+// Whether the body of b was erased from the scene since b was collected.
+inline bool erased(const yade::Scene* s, const SphereBody& b) { return std::size_t(b.id) >= s->bodies->body.size() || !s->bodies->body[b.id]; }
 
 // Thread-safe (per-thread buffers) force accumulation into YADE's ForceContainer.
 inline void addForce(yade::Scene* s, int id, const Vector3r& f) { s->forces.addForce(id, f); }
