@@ -7,7 +7,7 @@ if(NOT EXISTS ${YADE_LIBDIR}/libyade.so OR NOT EXISTS ${YADE_EXECUTABLE})
 endif()
 
 set(SEGFORCE_PLUGIN_SOURCES
-  Plugin.cpp LayerRestoringForce.cpp VelocityProfileStabilizer.cpp
+  Plugin.cpp LayerRestoringForce.cpp VelocityProfileStabilizer.cpp SmoothWall.cpp GpuContactEngine.cpp
   abi/SelfCheck.cpp abi/YadeAbi.cpp)
 
 # segforce_plugin(<target> <prefix> [compile definitions...]): the plugin library inside a shadow prefix.

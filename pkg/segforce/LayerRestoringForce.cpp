@@ -93,6 +93,7 @@ void LayerRestoringForce::computeForces()
 #pragma omp for schedule(static)
 		for (int i = 0; i < n; ++i) {
 			if (abi::erased(scene, spheres_[i])) {
+#pragma omp atomic write
 				missing = spheres_[i].id;
 				continue;
 			}

@@ -1,6 +1,8 @@
 // The plugin's class list. Loading the library (YADE's boot dlopens every lib*.so of its lib dir) runs the
 // first stage of the ABI self-check and, if it passes, registers these classes with YADE.
+#include "GpuContactEngine.hpp"
 #include "LayerRestoringForce.hpp"
+#include "SmoothWall.hpp"
 #include "VelocityProfileStabilizer.hpp"
 
 namespace {
@@ -8,7 +10,8 @@ namespace {
 __attribute__((constructor)) void registerSegforcePlugin()
 {
 	namespace abi = segforce::abi;
-	abi::registerPlugin(__FILE__, { abi::pluginClass<segforce::LayerRestoringForce>(), abi::pluginClass<segforce::VelocityProfileStabilizer>() });
+	abi::registerPlugin(__FILE__, { abi::pluginClass<segforce::LayerRestoringForce>(), abi::pluginClass<segforce::VelocityProfileStabilizer>(),
+	                              abi::pluginClass<segforce::SmoothWall>(), abi::pluginClass<segforce::GpuContactEngine>() });
 }
 
 } // namespace

@@ -6,7 +6,7 @@ paper's flows; it stays import-light so that plain Python can use segforce.model
 """
 __version__ = "0.1.0"
 
-ENGINES = ("LayerRestoringForce", "VelocityProfileStabilizer")
+ENGINES = ("LayerRestoringForce", "VelocityProfileStabilizer", "SmoothWall")
 
 
 def plugin_report():

@@ -35,18 +35,20 @@ def frozen_mixture(n=400, R=2.0, box=(0.03, 0.02, 0.05), seed=3, large_fraction=
 
 
 def sheared_bed(n=1200, R=2.0, L=7, W=5, H=10, U=1.0, seed=1):
-    """A loose bidisperse bed between two walls of fixed large spheres in a cell periodic in x and y:
-    the bottom wall at rest, the top one moving at U in x. Returns (ids of free spheres, geometry dict)."""
+    """A loose bidisperse bed between two walls of fixed large spheres (not dynamic, so no engine acts on them) in a
+    cell periodic in x and y: the bottom wall at rest, the top one moving at U in x. All bodies keep groupMask 1:
+    YADE lets two bodies interact only if their masks share a bit. Returns (ids of free spheres, geometry dict)."""
     O.reset()
     mat = material()
     Lx, Wy, Hz = L * DL, W * DL, H * DL
     O.periodic = True
     O.cell.hSize = Matrix3(Lx, 0, 0, 0, Wy, 0, 0, 0, 4 * Hz)  # periodic in z too: keep it taller than the bed
     sp = pack.SpherePack()
-    # large spheres first (they are harder to place), small ones in the gaps
+    # large spheres first (they are harder to place), small ones in the gaps; not periodic: makeCloud would
+    # wrap in z too and put spheres into the walls
     nl = n // 9  # c_l = 0.5 by volume at R = 2
-    sp.makeCloud((0, 0, DL), (Lx, Wy, Hz - DL), rMean=DL / 2, rRelFuzz=0.1, num=nl, periodic=True, seed=seed)
-    sp.makeCloud((0, 0, DL), (Lx, Wy, Hz - DL), rMean=DL / R / 2, rRelFuzz=0.1, num=n - nl, periodic=True, seed=seed + 1)
+    sp.makeCloud((0, 0, DL), (Lx, Wy, Hz - DL), rMean=DL / 2, rRelFuzz=0.1, num=nl, seed=seed)
+    sp.makeCloud((0, 0, DL), (Lx, Wy, Hz - DL), rMean=DL / R / 2, rRelFuzz=0.1, num=n - nl, seed=seed + 1)
     ids = sp.toSimulation(material=mat)
     nx, ny = int(Lx / DL), int(Wy / DL)
     for zw, v in ((DL / 2, 0.0), (Hz - DL / 2, U)):
@@ -54,7 +56,6 @@ def sheared_bed(n=1200, R=2.0, L=7, W=5, H=10, U=1.0, seed=1):
             for j in range(ny):
                 b = utils.sphere(((i + 0.5) * Lx / nx, (j + 0.5) * Wy / ny, zw), DL / 2, material=mat, fixed=True)
                 b.state.vel = (v, 0, 0)
-                b.mask = 2
                 O.bodies.append(b)
     O.engines = [
         ForceResetter(),

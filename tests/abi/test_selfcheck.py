@@ -37,7 +37,7 @@ class SelfCheck(unittest.TestCase):
     def test_real_build_passes(self):
         rc, out = yade(os.path.join(BUILD, "yade-prefix"), "probe.py", self.saved)
         self.assertEqual(rc, 0, out)
-        self.assertEqual(line(out, "REGISTERED"), "LayerRestoringForce,VelocityProfileStabilizer")
+        self.assertEqual(line(out, "REGISTERED"), "LayerRestoringForce,VelocityProfileStabilizer,SmoothWall")
         self.assertEqual(line(out, "REPORT"), "")
         self.assertEqual(line(out, "RAN"), "", out)
         self.assertNotIn("self-check failed", out)

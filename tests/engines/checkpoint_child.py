@@ -17,7 +17,7 @@ def build():
 
 
 def dump(out):
-    ids = [b.id for b in O.bodies if b.mask == 1]
+    ids = [b.id for b in O.bodies if b.dynamic]
     state = np.array([list(O.bodies[i].state.pos) + list(O.bodies[i].state.vel) + list(O.bodies[i].state.angVel) for i in ids])
     p = [e for e in O.engines if isinstance(e, LayerRestoringForce)][0].profile()
     np.savez(out, state=state, F_l=p["F_l"], F_s=p["F_s"], F_l_std=p["F_l_std"], n=p["n_l"], iter=O.iter, time=O.time)

@@ -65,7 +65,7 @@ class AppliedForce(unittest.TestCase):
         ids, geo = sheared_bed(n=200)
         O.engines = [ForceResetter(), VelocityProfileStabilizer(profile="linear", U=1, H=geo["H"], zBottom=geo["zBottom"], mask=1)]
         steps(1)
-        walls = [b.id for b in O.bodies if b.mask == 2]
+        walls = [b.id for b in O.bodies if not b.dynamic]
         self.assertTrue(walls)
         self.assertEqual(sum(O.forces.f(i).norm() for i in walls), 0.0)
 

@@ -1,0 +1,157 @@
+#include "SmoothWall.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace segforce {
+
+void SmoothWall::validate(bool complete) const
+{
+	if (normal != 1 && normal != -1) reject("normal must be +1 (bottom wall) or -1 (top wall), got " + std::to_string(normal));
+	if (!std::isfinite(z)) reject("z must be finite");
+	if (!(tc > 0)) reject("tc must be > 0 s");
+	if (!(en > 0 && en <= 1)) reject("en must lie in (0, 1], got " + std::to_string(en));
+	if (!(pressure >= 0) || !std::isfinite(pressure)) reject("pressure must be >= 0 Pa and finite, got " + std::to_string(pressure));
+	if (!std::isnan(mass) && !(mass > 0)) reject("mass must be > 0 kg");
+	if (!std::isnan(damping) && !(damping >= 0)) reject("damping must be >= 0 kg/s");
+	if (!std::isfinite(vz)) reject("vz must be finite");
+	if (mask == 0) reject("mask = 0 selects no body");
+	if (complete && pressure > 0 && !abi::isPeriodic(scene)) reject("a pressure-controlled wall needs a periodic cell (its x-y area is the lid's area)");
+}
+
+double SmoothWall::cellArea() const { return abi::cellSize(scene)[0] * abi::cellSize(scene)[1]; }
+
+double SmoothWall::contactForce(double m, double r, double zi, double vzi, double* overlap) const
+{
+	const double delta = r - normal * (zi - z);
+	if (overlap) *overlap = delta;
+	if (delta <= 0) return 0;
+	const double lnE = std::log(en);
+	const double kn  = m * (M_PI * M_PI + lnE * lnE) / (tc * tc);
+	const double cn  = -2 * m * lnE / tc;
+	return std::max(0., kn * delta - cn * normal * (vzi - vz)); // no attraction, as in YADE's ViscEl
+}
+
+void SmoothWall::action()
+{
+	abi::requireVerified(pyName);
+	validate(true);
+	if (abi::bodySlots(scene) != bodySlots_) {
+		abi::collectSpheres(scene, mask, spheres_);
+		bodySlots_ = abi::bodySlots(scene);
+	}
+	const int n  = int(spheres_.size());
+	const int nt = threads();
+	const double lnE = std::log(en), knPerMass = (M_PI * M_PI + lnE * lnE) / (tc * tc), cnPerMass = -2 * lnE / tc;
+	double       force = 0, mass = 0; // summed over the contacts: the lid's stiffness and damping are proportional to it
+	int          contacts = 0, escaped = -1;
+#pragma omp parallel for schedule(static) num_threads(nt) if (n > 4000 && nt > 1) reduction(+ : force, mass, contacts)
+	for (int i = 0; i < n; ++i) {
+		const abi::SphereBody& b = spheres_[i];
+		if (abi::erased(scene, b)) continue;
+		const double zi = abi::pos(b)[2];
+		if (!(normal * (zi - z) >= 0)) { // behind the wall (or NaN): leaked
+#pragma omp atomic write
+			escaped = b.id;
+		}
+		const double f = contactForce(b.mass, b.radius, zi, abi::vel(b)[2]);
+		if (f == 0) continue;
+		abi::addForce(scene, b.id, Vector3r(0, 0, normal * f));
+		force += f;
+		mass += b.mass;
+		++contacts;
+	}
+	if (escaped >= 0) {
+		const abi::SphereBody* b = nullptr;
+		for (const auto& s : spheres_)
+			if (s.id == escaped) b = &s;
+		throw std::runtime_error(std::string(pyName) + (normal > 0 ? " (bottom)" : " (top)") + ": sphere #" + std::to_string(escaped)
+		                         + " is behind the wall at z = " + std::to_string(z) + " m (its centre is at z = " + std::to_string(abi::pos(*b)[2])
+		                         + " m, t = " + std::to_string(abi::time(scene)) + " s): particles leak, the run is invalid");
+	}
+	contacts_ = contacts;
+	sumForce_ += force;
+	++steps_;
+	if (pressure > 0) {
+		// The lid: M dv/dt = F_z + s P0 A - c v, with the contact force linearized in the new velocity v' (stiffness
+		// K = sum kn, damping C = sum cn of the current contacts), i.e. backward Euler for the stiff part:
+		//     v' (M/dt + K dt + C + c) = M v/dt + C v + F_z + s P0 A.
+		// A light lid (the default) then holds its contacts at P0 A at every step without ringing; in free flight
+		// (no contacts) it falls under P0 A like any mass.
+		const double dt = abi::dt(scene), M = lidMass(), c = std::isnan(damping) ? 0 : damping;
+		const double K = mass * knPerMass, C = mass * cnPerMass, Fz = -normal * force;
+		vz = (M * vz / dt + C * vz + Fz + normal * pressure * cellArea()) / (M / dt + K * dt + C + c);
+		z += vz * dt;
+	}
+}
+
+py::list SmoothWall::stressProfile(double volume, int nCell, double dz, double zRef) const
+{
+	std::vector<double> sigma(std::max(0, nCell), 0.);
+	for (const auto& b : spheres_) {
+		if (abi::erased(scene, b)) continue;
+		double       delta;
+		const double zi = abi::pos(b)[2];
+		const double f  = contactForce(b.mass, b.radius, zi, abi::vel(b)[2], &delta);
+		if (f == 0) continue;
+		// branch from the sphere centre to the contact point, of length r - delta; compression counts negative
+		const double zc = zi - normal * (b.radius - delta), lo = std::min(zi, zc), hi = std::max(zi, zc);
+		const double szz = -f * (hi - lo) / volume;
+		for (int j = std::max(0, int(std::floor((lo - zRef) / dz))); j < nCell && zRef + j * dz < hi; ++j) {
+			const double part = std::min(hi, zRef + (j + 1) * dz) - std::max(lo, zRef + j * dz);
+			if (part > 0) sigma[j] += szz * part / (hi - lo);
+		}
+	}
+	py::list out;
+	for (double v : sigma)
+		out.append(v);
+	return out;
+}
+
+template <class Archive> void SmoothWall::serialize(Archive& ar, unsigned int)
+{
+	serializeBase(ar);
+	serializeReal(ar, "z", z);
+	ar& SEGFORCE_NVP(normal);
+	serializeReal(ar, "tc", tc);
+	serializeReal(ar, "en", en);
+	serializeReal(ar, "pressure", pressure);
+	serializeReal(ar, "mass", mass);
+	serializeReal(ar, "damping", damping);
+	serializeReal(ar, "vz", vz);
+	ar& SEGFORCE_NVP(mask);
+	ar& SEGFORCE_NVP(sumForce_) & SEGFORCE_NVP(steps_) & SEGFORCE_NVP(contacts_);
+}
+
+void SmoothWall::pyRegisterClass(py::object scope)
+{
+	if (!abi::admitPythonClass(pyName)) return;
+	py::scope                  inScope(scope);
+	PyEngineClass<SmoothWall> c(
+	        "Smooth frictionless plane wall z = const with the particles' spring-dashpot (tc, en; the wall infinitely heavy); "
+	        "fixed, or a lid free in z under the overburden pressure P0. Raises if a sphere gets behind it. SI units.");
+	c.attr("z", &SmoothWall::z, "Position of the plane [m]; moves if pressure > 0.")
+	        .attr("normal", &SmoothWall::normal, "+1: bottom wall (spheres above it); -1: top wall (spheres below it).")
+	        .attr("tc", &SmoothWall::tc, "Binary collision time of the contact law [s].")
+	        .attr("en", &SmoothWall::en, "Normal restitution coefficient, in (0, 1].")
+	        .attr("pressure", &SmoothWall::pressure, "Overburden P0 [Pa]; > 0 makes the wall a lid free in z pressed towards the spheres with P0 times the cell's x-y area.")
+	        .attr("mass", &SmoothWall::mass, "Mass of the lid [kg]; NaN: 1 % of P0 A / g0 (a light lid).")
+	        .attr("damping", &SmoothWall::damping, "Extra viscous damping of the lid [kg/s]; NaN: none (the contacts' dashpots damp a light lid).")
+	        .attr("vz", &SmoothWall::vz, "Velocity of the lid [m/s].")
+	        .attr("mask", &SmoothWall::mask, "Only dynamic stand-alone spheres with groupMask & mask != 0 touch the wall.");
+	c.cls().def("meanForce", &SmoothWall::meanForce, "Normal force of the spheres on the wall [N], averaged over the steps since resetAverage().")
+	        .def("resetAverage", &SmoothWall::resetAverage, "Start a new average of meanForce().")
+	        .def("stressProfile", &SmoothWall::stressProfile, (py::arg("volume"), py::arg("nCell"), py::arg("dz"), py::arg("zRef")),
+	             "sigma_zz [Pa] of the wall contacts in slabs [zRef + j dz, zRef + (j+1) dz) of the given volume (Love-Weber, compression "
+	             "negative), to add to yade._utils.getStressProfile, which ignores these contacts.")
+	        .add_property("contacts", py::make_function([](const SmoothWall& w) { return w.contacts_; }, py::default_call_policies(),
+	                                                    boost::mpl::vector<int, const SmoothWall&>()),
+	                      "Number of spheres touching the wall at the last step.")
+	        .add_property("averagedSteps", py::make_function([](const SmoothWall& w) { return w.steps_; }, py::default_call_policies(),
+	                                                         boost::mpl::vector<long, const SmoothWall&>()),
+	                      "Steps in meanForce().");
+}
+
+} // namespace segforce
+
+BOOST_CLASS_EXPORT_IMPLEMENT(segforce::SmoothWall)

@@ -1,0 +1,72 @@
+// SmoothWall: a geometrically smooth, frictionless plane wall z = z (normal +z for a bottom wall, -z for a top
+// wall) in contact with the participating spheres (dynamic, stand-alone, groupMask & mask). YADE's own walls fail
+// in periodic cells (utils.wall aborts; utils.box leaks spheres), hence this engine.
+//
+// Contact law, that of the particles (YADE's ViscEl with tc, en) against an infinitely heavy wall:
+//     overlap delta = r - s (z_i - z),  s = +1 (bottom) or -1 (top)
+//     F = max(0, kn delta - cn v_n),    kn = m (pi^2 + ln^2 en) / tc^2,  cn = -2 m ln(en) / tc
+// with m the sphere's mass and v_n = s (v_iz - v_wall) its velocity away from the wall; F acts along s z on the
+// sphere and against it on the wall. A sphere-wall collision so lasts tc with restitution en, like a sphere pair.
+// No tangential force: a frictionless wall's streamwise velocity does not matter, so none is modelled.
+//
+// pressure = 0: the wall stays at z. pressure = P0 > 0: the wall is a lid free in z under the overburden force
+// P0 A (A: the periodic cell's x-y area) pushing it towards the spheres: M dv/dt = F_z + s P0 A - c v, F_z the z
+// force of the spheres on it. The stiff contact terms are integrated implicitly, so a light lid (default mass: 1 %
+// of P0 A / g0) keeps its contacts at P0 A at every step, follows the bed as it dilates and does not ring, the
+// contacts' own dashpots damping it. (A lid as heavy as the overburden rings on the bed for tenths of a second.)
+// Its weight is part of P0: gravity does not act on it. c = damping is an optional extra (default 0).
+//
+// Every step the engine also checks that no sphere centre is behind the wall, and raises if one is: a run
+// that leaks particles must stop, not average garbage.
+#pragma once
+
+#include "EngineBase.hpp"
+
+namespace segforce {
+
+class SmoothWall : public EngineBase<SmoothWall> {
+public:
+	static constexpr const char* pyName = "SmoothWall";
+
+	double z        = 0;   // position of the plane [m] (moves if pressure > 0)
+	int    normal   = 1;   // +1: bottom wall (spheres above), -1: top wall (spheres below)
+	double tc       = 1.5e-4; // binary collision time of the contact law [s]
+	double en       = 0.9;    // normal restitution coefficient, in (0, 1]
+	double pressure = 0;   // overburden P0 [Pa]; 0: fixed wall
+	double mass     = NaN; // mass of a pressure-controlled lid [kg]; NaN: 0.01 P0 A / g0
+	double damping  = NaN; // extra viscous damping of the lid's motion [kg/s]; NaN: none
+	double vz       = 0;   // velocity of the lid [m/s]
+	int    mask     = -1;  // spheres take part if groupMask & mask
+
+	void action() override;
+	void pyRegisterClass(py::object scope) override;
+	void validate(bool complete) const;
+
+	// Normal force of the spheres on the wall [N] (>= 0), averaged over the steps since the last resetAverage().
+	double meanForce() const { return steps_ > 0 ? sumForce_ / steps_ : NaN; }
+	void   resetAverage() { sumForce_ = 0, steps_ = 0; }
+
+	// sigma_zz contributions [Pa] of the wall contacts to the slabs [zRef + j dz, zRef + (j+1) dz), j < nCell, of
+	// volume `volume` each (Love-Weber with the branch from the sphere centre to the contact point), for the
+	// current state: to add to YADE's getStressProfile, which knows only YADE's own interactions.
+	py::list stressProfile(double volume, int nCell, double dz, double zRef) const;
+
+	template <class Archive> void serialize(Archive& ar, unsigned int);
+
+private:
+	double sumForce_ = 0; // saved: the average survives a checkpoint
+	long   steps_    = 0;
+	int    contacts_ = 0;
+
+	std::vector<abi::SphereBody> spheres_; // derived, not saved
+	std::size_t                  bodySlots_ = 0;
+
+	double cellArea() const;
+	double lidMass() const { return std::isnan(mass) ? 0.01 * pressure * cellArea() / g0 : mass; }
+	// normal force on a sphere of mass m at height zi moving at vzi (>= 0), and its overlap
+	double contactForce(double m, double r, double zi, double vzi, double* overlap = nullptr) const;
+};
+
+} // namespace segforce
+
+BOOST_CLASS_EXPORT_KEY2(segforce::SmoothWall, "segforce::SmoothWall")
