@@ -1,0 +1,284 @@
+"""The paper's eight flows (its figure 'Schematics of flow configurations') and their run parameters.
+
+A flow is data: which walls, which gravity, which velocity control, which pressure condition. Params holds every
+number of a run in SI units (sizes also in large diameters d_l), with the paper's values as defaults and the
+--size presets smoke | reduced | paper. Plain Python: no YADE needed here.
+"""
+import argparse
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+G0 = 9.81  # m/s^2
+PHI = 0.55  # solid fraction used for the overburden P0 (paper)
+
+
+@dataclass(frozen=True)
+class Flow:
+    id: str                    # the paper's panel letter
+    name: str                  # script name: scripts/<name>.py
+    title: str
+    walls: str                 # "smooth" (frictionless planes) or "rough" (clumps of bonded spheres)
+    gravity: str               # "none", "z" (g0 along -z), "x" (g0 along +x), "inclined" (theta from -z)
+    velocity: Optional[str]    # imposed profile (controlled flows) or None (natural flows)
+    top: str                   # "lid" (free in z under P0), "fixed" (fixed gap) or "free" (free surface)
+    P0_factor: float = 0.0     # lid flows: P0 = P0_factor rho phi g0 H
+    family: str = "controlled"  # averaging times: "controlled", "wall" or "chute"
+    R: float = 2.0             # the paper's size ratio for this flow
+    wall_velocity: str = ""    # natural flows: "shear" (top +U, bottom -U) or "still"
+
+    @property
+    def controlled(self):
+        return self.velocity is not None
+
+
+FLOWS = {f.name: f for f in (
+    Flow("a", "linear-gravity", "controlled linear profile with gravity", "smooth", "z", "linear", "lid", 0.5),
+    Flow("b", "exponential", "controlled exponential profile, g = 0", "smooth", "none", "exponential", "fixed"),
+    Flow("c", "parabolic", "controlled parabolic profile, g = 0", "smooth", "none", "parabolic", "fixed"),
+    Flow("d", "exponential-gravity", "controlled exponential profile with gravity", "smooth", "z", "exponential", "lid", 0.5),
+    Flow("e", "wall-driven", "wall-driven shear, g = 0", "rough", "none", None, "lid", 1.0, "wall", 1.5, "shear"),
+    Flow("f", "wall-driven-gravity", "wall-driven shear with gravity", "rough", "z", None, "lid", 1.0, "wall", 1.5, "shear"),
+    Flow("g", "vertical-chute", "vertical chute (gravity along the walls)", "rough", "x", None, "fixed", 0.0, "chute", 1.5, "still"),
+    Flow("h", "inclined-chute", "inclined chute with a free surface", "rough", "inclined", None, "free", 0.0, "chute", 1.5, "still"),
+)}
+BY_ID = {f.id: f for f in FLOWS.values()}
+
+# Box sizes in large diameters and averaging windows [s] of each preset. The paper's box is 35 x 10 x 50 d_l and
+# its windows 3-5 s (controlled), 7-9 s (wall-driven), 30-32 s (chutes) after shear onset.
+PRESETS = {
+    "paper": dict(L=35.0, W=10.0, H=50.0, windows={"controlled": (3.0, 5.0), "wall": (7.0, 9.0), "chute": (30.0, 32.0)}),
+    "reduced": dict(L=10.0, W=5.0, H=16.0, windows={"controlled": (0.5, 1.5), "wall": (1.0, 2.0), "chute": (2.0, 3.0)}),
+    "smoke": dict(L=6.0, W=4.0, H=12.0, windows={"controlled": (0.05, 0.15), "wall": (0.05, 0.15), "chute": (0.05, 0.15)}),
+}
+PAPER_U = {"controlled": 20.0, "wall": 10.0}  # m/s; the paper gives no U for the wall-driven flows: +-10 m/s
+CL_PROFILES = ("uniform", "increasing", "decreasing", "v-shaped")
+THETA_MIN, THETA_MAX = 21.0, 40.0  # deg: below ~21 deg a mu = 0.5 bed stops; above ~40 deg it accelerates for ever
+
+
+class ParameterError(ValueError):
+    """A run parameter that cannot give a valid simulation; raised before anything is simulated."""
+
+
+@dataclass
+class Params:
+    flow: str
+    size: str = "paper"
+    L: float = 35.0            # box length (x, periodic) [d_l]
+    W: float = 10.0            # box width (y, periodic) [d_l]
+    H: float = 50.0            # gap or bed height [d_l]
+    d_l: float = 4e-3          # large diameter [m]
+    R: float = 2.0             # size ratio d_l/d_s
+    spread: float = 0.1        # uniform +- spread of each species' diameters
+    rho: float = 1000.0        # particle density [kg/m^3]
+    c_l: float = 0.5           # mean volume fraction of large spheres
+    cl_profile: str = "uniform"
+    cl_min: float = 0.2        # depth-varying profiles run between cl_min and cl_max
+    cl_max: float = 0.8
+    U: float = 20.0            # velocity scale [m/s] (controlled: top of the profile; wall-driven: +-U)
+    theta: float = 28.0        # inclined chute angle from -z [deg]
+    P0: float = float("nan")   # overburden [Pa]; nan: P0_factor rho phi g0 H of the flow
+    phi: float = PHI           # solid fraction in P0's formula
+    k: float = 100.0           # restoring-force spring [N/m]
+    kv_top: float = float("nan")     # stabilizer gains [kg/s]; nan: the paper's for the flow
+    kv_bottom: float = float("nan")
+    exp_u0: float = 0.1        # u(0)/U of the exponential profiles
+    tc: float = 1.5e-4         # binary collision time [s]
+    en: float = 0.9            # restitution coefficient
+    mu: float = 0.5            # friction coefficient
+    dt: float = float("nan")   # time step [s]; nan: tc/50
+    seed: int = 1
+    avg_start: float = float("nan")  # averaging window after shear onset [s]; nan: the preset's
+    avg_end: float = float("nan")
+    sample: float = 0.01       # sampling period of the averages [s]
+    t_end: float = float("nan")      # end of the run [s]; nan: avg_end
+    gpu: bool = False
+    out: str = ""
+    checkpoint_every: float = 900.0  # wall-clock seconds between checkpoints
+    progress_every: float = 5.0      # wall-clock seconds between progress lines
+    stop_at: float = float("nan")    # simulated time at which to checkpoint and stop, as if interrupted (tests)
+    changes: tuple = ()        # what the preset changed against the paper (filled by make_params)
+
+    @property
+    def spec(self):
+        return FLOWS[self.flow]
+
+    # SI geometry
+    @property
+    def d_s(self):
+        return self.d_l / self.R
+
+    @property
+    def length(self):
+        return self.L * self.d_l
+
+    @property
+    def width(self):
+        return self.W * self.d_l
+
+    @property
+    def height(self):
+        return self.H * self.d_l
+
+    @property
+    def time_step(self):
+        return self.tc / 50 if math.isnan(self.dt) else self.dt
+
+    @property
+    def duration(self):
+        """Simulated time of the run after shear onset [s]."""
+        return self.avg_end if math.isnan(self.t_end) else self.t_end
+
+    @property
+    def gravity(self):
+        g = self.spec.gravity
+        if g == "none":
+            return (0.0, 0.0, 0.0)
+        if g == "z":
+            return (0.0, 0.0, -G0)
+        if g == "x":
+            return (G0, 0.0, 0.0)
+        t = math.radians(self.theta)
+        return (G0 * math.sin(t), 0.0, -G0 * math.cos(t))
+
+    @property
+    def overburden(self):
+        """P0 [Pa] of the lid flows."""
+        if self.spec.top != "lid":
+            return 0.0
+        return self.spec.P0_factor * self.rho * self.phi * G0 * self.height if math.isnan(self.P0) else self.P0
+
+    @property
+    def gains(self):
+        """(kv_top, kv_bottom) of the stabilizer [kg/s]: 0.01 -> 0.03 with gravity, 0.02 without (paper)."""
+        top, bottom = (0.01, 0.03) if self.spec.gravity != "none" else (0.02, 0.02)
+        return (top if math.isnan(self.kv_top) else self.kv_top, bottom if math.isnan(self.kv_bottom) else self.kv_bottom)
+
+    def cl_at(self, zeta):
+        """Large-sphere volume fraction at relative height zeta = z/H in [0, 1] of the initial packing."""
+        lo, hi = self.cl_min, self.cl_max
+        return {"uniform": lambda x: self.c_l,
+                "increasing": lambda x: hi - (hi - lo) * x,        # increasing with depth: c_l max at the bottom
+                "decreasing": lambda x: lo + (hi - lo) * x,
+                "v-shaped": lambda x: lo + (hi - lo) * abs(2 * x - 1)}[self.cl_profile](zeta)
+
+    def estimate_particles(self, phi_pack=0.58):
+        """Number of spheres of the bed (walls excluded) at solid fraction phi_pack."""
+        n = 0.0
+        for j in range(20):
+            cl = self.cl_at((j + 0.5) / 20)
+            v = phi_pack * self.length * self.width * self.height / 20
+            n += cl * v / (math.pi / 6 * self.d_l ** 3) + (1 - cl) * v / (math.pi / 6 * self.d_s ** 3)
+        return int(round(n))
+
+    def as_dict(self):
+        d = dataclasses.asdict(self)
+        d["changes"] = list(self.changes)
+        return d
+
+
+def _parser(flow, preset):
+    spec = FLOWS[flow]
+    base = Params(flow=flow)
+    p = argparse.ArgumentParser(prog="scripts/%s.py" % flow, description="Flow (%s) of the paper: %s." % (spec.id, spec.title),
+                                allow_abbrev=False)
+    p.add_argument("--size", choices=sorted(PRESETS), default="paper", help="fidelity preset (default: paper)")
+    for name in ("L", "W", "H"):
+        p.add_argument("--" + name, type=float, default=preset[name], help="box %s in large diameters" % {"L": "length (x)", "W": "width (y)", "H": "height (z)"}[name])
+    add = lambda name, help, **kw: p.add_argument("--" + name.replace("_", "-"), dest=name, default=kw.pop("default", getattr(base, name)), help=help, **kw)
+    add("d_l", "large diameter [m]", type=float)
+    add("R", "size ratio d_l/d_s (> 1)", type=float, default=spec.R)
+    add("spread", "uniform +- relative spread of each species' diameters", type=float)
+    add("rho", "particle density [kg/m^3]", type=float)
+    add("c_l", "volume fraction of large spheres (uniform profile)", type=float)
+    add("cl_profile", "concentration profile", choices=CL_PROFILES)
+    add("cl_min", "low end of a depth-varying c_l profile", type=float)
+    add("cl_max", "high end of a depth-varying c_l profile", type=float)
+    add("U", "velocity scale [m/s] (default: the paper's, scaled with H^1.5 in reduced boxes)", type=float, default=None)
+    add("theta", "inclined chute angle [deg]", type=float)
+    add("P0", "overburden pressure [Pa] (default: the flow's P0 formula)", type=float)
+    add("phi", "solid fraction in the P0 formula", type=float)
+    add("k", "restoring-force spring constant [N/m]", type=float)
+    add("kv_top", "stabilizer gain at the top [kg/s]", type=float)
+    add("kv_bottom", "stabilizer gain at the bottom [kg/s]", type=float)
+    add("exp_u0", "u(0)/U of the exponential profiles", type=float)
+    add("tc", "binary collision time [s]", type=float)
+    add("en", "restitution coefficient", type=float)
+    add("mu", "friction coefficient", type=float)
+    add("dt", "time step [s] (default tc/50)", type=float)
+    add("seed", "random seed of the packing", type=int)
+    add("avg_start", "start of the averaging window after shear onset [s]", type=float, default=preset["windows"][spec.family][0])
+    add("avg_end", "end of the averaging window [s]", type=float, default=preset["windows"][spec.family][1])
+    add("sample", "sampling period of the averages [s]", type=float)
+    add("t_end", "simulated time of the run [s] (default: avg_end)", type=float)
+    p.add_argument("--gpu", action="store_true", help="contacts on the GPU (needs a CUDA build and a device)")
+    add("out", "output directory (default: results/<flow>-<size>-<stamp>)", type=str)
+    p.add_argument("--resume", metavar="DIR", default=None, help="continue the run checkpointed in DIR")
+    add("checkpoint_every", "wall-clock seconds between checkpoints", type=float)
+    add("progress_every", "wall-clock seconds between progress lines", type=float)
+    add("stop_at", argparse.SUPPRESS, type=float)
+    return p
+
+
+def make_params(flow, argv):
+    """Params of flow from command-line arguments; raises ParameterError (or SystemExit for unknown options)."""
+    if flow not in FLOWS:
+        raise ParameterError("unknown flow '%s'; the flows are: %s" % (flow, ", ".join(sorted(FLOWS))))
+    size = argparse.ArgumentParser(add_help=False)
+    size.add_argument("--size", choices=sorted(PRESETS), default="paper")
+    known, _ = size.parse_known_args(argv)
+    preset = PRESETS[known.size]
+    ns = _parser(flow, preset).parse_args(argv)
+    resume = ns.resume
+    values = {k: v for k, v in vars(ns).items() if k != "resume"}
+    spec = FLOWS[flow]
+    changes = []
+    if values["U"] is None:
+        paper_U = PAPER_U.get(spec.family, 0.0)
+        scale = (values["H"] / PRESETS["paper"]["H"]) ** 1.5
+        values["U"] = paper_U * scale
+        if spec.family in PAPER_U and abs(scale - 1) > 1e-12:
+            changes.append("U = %.3g m/s instead of the paper's %g m/s: scaled with (H/50 d_l)^1.5 so that gdot d/sqrt(p/rho), "
+                           "the inertial number, keeps the paper's range in the smaller box" % (values["U"], paper_U))
+    for name in ("L", "W", "H"):
+        if values[name] != PRESETS["paper"][name]:
+            changes.append("%s = %g d_l instead of the paper's %g d_l" % (name, values[name], PRESETS["paper"][name]))
+    if known.size != "paper":
+        changes.append("averaging window %g-%g s after shear onset instead of the paper's %g-%g s"
+                       % (values["avg_start"], values["avg_end"], *PRESETS["paper"]["windows"][spec.family]))
+    params = Params(flow=flow, **values, changes=tuple(changes))
+    validate(params)
+    return params, resume
+
+
+def validate(p):
+    """Refuse parameters that cannot give a valid run, with a message naming the parameter."""
+    def need(cond, msg):
+        if not cond:
+            raise ParameterError(msg)
+    need(p.flow in FLOWS, "unknown flow '%s'" % p.flow)
+    need(p.R > 1, "R = d_l/d_s must be > 1 (the large species must be the larger), got %g" % p.R)
+    need(p.d_l > 0, "d_l must be > 0 m, got %g" % p.d_l)
+    need(0 <= p.spread < 0.5, "spread must lie in [0, 0.5), got %g" % p.spread)
+    for name in ("c_l", "cl_min", "cl_max"):
+        v = getattr(p, name)
+        need(0 <= v <= 1, "%s must lie in [0, 1], got %g" % (name, v))
+    need(p.cl_profile in CL_PROFILES, "cl_profile must be one of %s" % ", ".join(CL_PROFILES))
+    need(p.cl_profile == "uniform" or p.cl_min < p.cl_max, "cl_min must be below cl_max, got %g >= %g" % (p.cl_min, p.cl_max))
+    need(p.H >= 5, "H = %g d_l is too small for two layers of 2.5 d_l; use H >= 5" % p.H)
+    need(p.L >= 3 and p.W >= 3, "L and W must be >= 3 d_l (periodic images of a sphere must not touch it), got %g x %g" % (p.L, p.W))
+    need(p.rho > 0, "rho must be > 0 kg/m^3")
+    need(math.isfinite(p.U) and (p.U > 0 or p.spec.family == "chute"), "U must be > 0 m/s for this flow, got %g" % p.U)
+    if p.spec.gravity == "inclined":
+        need(THETA_MIN <= p.theta <= THETA_MAX, "theta = %g deg: the chute does not flow steadily outside %g-%g deg (mu = 0.5)"
+             % (p.theta, THETA_MIN, THETA_MAX))
+    need(math.isnan(p.P0) or p.P0 > 0, "P0 must be > 0 Pa, got %g" % p.P0)
+    need(p.k >= 0, "k must be >= 0 N/m, got %g" % p.k)
+    need(p.tc > 0 and 0 < p.en <= 1 and p.mu >= 0, "need tc > 0, 0 < en <= 1, mu >= 0")
+    need(p.time_step > 0 and p.time_step <= p.tc / 10, "dt = %g s must be > 0 and <= tc/10 = %g s" % (p.time_step, p.tc / 10))
+    need(0 < p.exp_u0 <= 1, "exp_u0 = u(0)/U must lie in (0, 1], got %g" % p.exp_u0)
+    need(0 <= p.avg_start < p.avg_end, "the averaging window must start at >= 0 s and end after it starts (%g-%g s)" % (p.avg_start, p.avg_end))
+    need(p.sample > 0 and p.sample < p.avg_end - p.avg_start, "sample must be > 0 s and shorter than the averaging window")
+    need(math.isnan(p.t_end) or p.t_end >= p.avg_end, "t_end must be >= avg_end")
+    need(min(p.gains) >= 0, "stabilizer gains must be >= 0 kg/s")

@@ -1,0 +1,139 @@
+"""Results of a flow run: per-layer DEM forces and flow fields beside the model, as summary.json, profiles.csv
+and a plot. Plain Python (numpy, matplotlib): also used to re-plot a finished run without YADE."""
+import csv
+import json
+import math
+import os
+
+import numpy as np
+
+from segforce import model
+from segforce.flows import G0
+
+COLUMNS = ("z", "z_over_H", "u", "u_std", "gdot", "gdot_std", "dgdz", "p", "p_std", "dpdz", "c_l", "c_l_std", "phi", "I",
+           "N_l", "N_s", "n_samples", "F_l", "F_l_std", "F_s", "F_s_std", "model_F_l", "model_F_s", "model_F_l_sigma",
+           "model_F_s_sigma", "model_valid", "model_negative_A", "imposed_F_l", "imposed_F_s", "sum_rule_residual", "touches_wall")
+
+
+def _clean(x):
+    """JSON has no NaN: write null."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def write_json(path, data):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(_clean(data), f, indent=1, allow_nan=False)
+    os.replace(tmp, path)
+
+
+def imposed_fields(p, H, z, pressure_mean):
+    """gdot, dgdz, p, dpdz of the imposed profiles of a controlled flow on heights z (the model's 'imposed' curve)."""
+    spec = p.spec
+    if spec.velocity == "linear":
+        v = model.linear_profile(z, p.U, H)
+    elif spec.velocity == "exponential":
+        v = model.exponential_profile(z, p.U, H, u0_over_U=p.exp_u0)
+    else:
+        v = model.parabolic_profile(z, p.U, H)
+    if spec.gravity == "z":
+        pr = model.lithostatic_pressure(z, p.overburden, H, p.rho, phi=p.phi, g=G0)
+        return v.gdot, v.dgdz, pr.p, pr.dpdz
+    return v.gdot, v.dgdz, np.full_like(z, pressure_mean), np.zeros_like(z)
+
+
+def layer_table(p, H, fields, forces, cos_theta):
+    """Per-layer rows: measured fields (sampler), DEM forces (LayerRestoringForce.profile()) and the model."""
+    z = np.asarray(fields["z"])
+    n = min(len(z), len(forces["F_l"]))
+    z = z[:n]
+    f = {k: np.asarray(v, float)[:n] for k, v in fields.items() if k not in ("z", "samples")}
+    F = {k: np.asarray(forces[k], float)[:n] for k in ("F_l", "F_l_std", "F_s", "F_s_std", "N_l", "N_s", "n_l", "sum_rule_residual")}
+    cl = f["c_l"]
+    usable = np.isfinite(f["p"]) & np.isfinite(f["gdot"]) & np.isfinite(cl) & (f["p"] >= 0)
+    pred = model.predict_profile(z, np.where(usable, f["p"], 1.0), np.where(usable, f["gdot"], 1.0), np.clip(np.nan_to_num(cl), 0, 1),
+                                 R=p.R, d_l=p.d_l, rho=p.rho, cos_theta=cos_theta, sigma_p=np.nan_to_num(f["p_std"]),
+                                 sigma_gdot=np.nan_to_num(f["gdot_std"]), sigma_cl=np.nan_to_num(f["c_l_std"]))
+    valid = np.asarray(pred.valid) & usable
+    d_bar = cl * p.d_l + (1 - cl) * p.d_s
+    with np.errstate(invalid="ignore", divide="ignore"):
+        I = np.abs(f["gdot"]) * d_bar / np.sqrt(f["p"] / p.rho)
+    rows = dict(z=z, z_over_H=z / H, u=f["u"], u_std=f["u_std"], gdot=f["gdot"], gdot_std=f["gdot_std"], dgdz=f["dgdz"], p=f["p"],
+                p_std=f["p_std"], dpdz=f["dpdz"], c_l=cl, c_l_std=f["c_l_std"], phi=f["phi"], I=I, N_l=F["N_l"], N_s=F["N_s"],
+                n_samples=F["n_l"], F_l=F["F_l"], F_l_std=F["F_l_std"], F_s=F["F_s"], F_s_std=F["F_s_std"],
+                model_F_l=np.where(valid, pred.F_l, np.nan), model_F_s=np.where(valid, pred.F_s, np.nan),
+                model_F_l_sigma=np.where(valid, pred.sigma_l, np.nan), model_F_s_sigma=np.where(valid, pred.sigma_s, np.nan),
+                model_valid=valid, model_negative_A=np.asarray(pred.negative_A), sum_rule_residual=F["sum_rule_residual"])
+    if p.spec.controlled:
+        gdot, dgdz, pr, dpdz = imposed_fields(p, H, z, np.nanmean(f["p"]))
+        nominal_cl = np.array([p.cl_at(min(1.0, max(0.0, x))) for x in z / H])
+        imp = model.predict_profile(z, pr, gdot, nominal_cl, R=p.R, d_l=p.d_l, rho=p.rho, cos_theta=cos_theta, dpdz=dpdz, dgdz=dgdz)
+        ok = np.asarray(imp.valid)
+        rows["imposed_F_l"], rows["imposed_F_s"] = np.where(ok, imp.F_l, np.nan), np.where(ok, imp.F_s, np.nan)
+    else:
+        rows["imposed_F_l"] = rows["imposed_F_s"] = np.full(n, np.nan)
+    # layers touching a wall (or the free surface) are biased: reported, kept out of interior assertions
+    h = z[1] - z[0] if n > 1 else H
+    rows["touches_wall"] = (z - h / 2 <= 1e-12) | (z + h / 2 >= H - 1e-9)
+    return rows
+
+
+def interior_means(rows):
+    inner = ~rows["touches_wall"] & np.isfinite(rows["F_l"]) & np.isfinite(rows["F_s"])
+    if not inner.any():
+        return {"layers": 0}
+    out = {"layers": int(inner.sum())}
+    for k in ("F_l", "F_s", "model_F_l", "model_F_s", "imposed_F_l", "imposed_F_s", "I"):
+        v = rows[k][inner]
+        out[k] = float(np.nanmean(v)) if np.isfinite(v).any() else None
+    return out
+
+
+def write_csv(path, rows):
+    n = len(rows["z"])
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(COLUMNS)
+        for i in range(n):
+            w.writerow(["%.10g" % rows[c][i] if not isinstance(rows[c][i], (bool, np.bool_)) else int(rows[c][i]) for c in COLUMNS])
+    os.replace(tmp, path)
+
+
+def plot(path, rows, cos_theta, title):
+    """F_l, F_s and I against z/H: DEM points with standard deviations, the model from the measured profiles with its
+    uncertainty band, the model from the imposed profiles dashed, and the sum-rule balance value dotted."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    zh = rows["z_over_H"]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 4.2), sharey=True)
+    for ax, sp, colour in ((axes[0], "l", "tab:blue"), (axes[1], "s", "tab:red")):
+        m, s = rows["model_F_" + sp], rows["model_F_%s_sigma" % sp]
+        ax.fill_betweenx(zh, m - s, m + s, color=colour, alpha=0.2, lw=0)
+        ax.plot(m, zh, "-", color=colour, label="model, measured profiles")
+        if np.isfinite(rows["imposed_F_" + sp]).any():
+            ax.plot(rows["imposed_F_" + sp], zh, "k--", lw=1, label="model, imposed profiles")
+        ax.errorbar(rows["F_" + sp], zh, xerr=rows["F_%s_std" % sp], fmt="o", color=colour, mfc="white", capsize=2, label="DEM")
+        ax.axvline(cos_theta, color="grey", ls=":", lw=1)
+        ax.set_xlabel(r"$\hat F_%s$" % sp)
+    axes[0].set_ylabel("z/H")
+    axes[0].legend(fontsize=7, loc="best")
+    axes[2].plot(rows["I"], zh, "ko-", mfc="white")
+    axes[2].set_xlabel("I")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    fig.savefig(os.path.splitext(path)[0] + ".pdf")
+    plt.close(fig)

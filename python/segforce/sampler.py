@@ -1,0 +1,91 @@
+"""Flow-field profiles on the restoring force's layers, time-averaged over its window with standard deviations.
+
+Each sample (every `sample` s of the window, taken by the run driver between YADE steps) bins the flowing spheres
+into the layers [z0 + j h, z0 + (j+1) h) by the volume of each sphere inside each layer (exact sphere-slab
+intersections): streamwise velocity u, solid fraction phi, large-sphere fraction c_l. The pressure p = -sigma_zz
+comes from YADE's getStressProfile (Love-Weber contact stress plus the kinetic stress about the sampled u(z)) plus
+the contacts with our smooth walls, which YADE's function does not know. Shear rate and gradients are finite
+differences over the layers (central inside, one-sided at the edges, as in the paper), per sample, so that their
+standard deviations come out too. Python is fine here: a sample costs ~1 us per sphere, every ~3000 steps.
+"""
+import numpy as np
+from yade import _utils
+from yade.wrapper import *  # noqa: F401,F403
+
+from segforce import model
+
+O = Omega()
+FIELDS = ("u", "phi", "c_l", "p", "gdot", "dgdz", "dpdz")
+
+
+def slab_volumes(z, r, edges):
+    """Volume of each sphere (centres z, radii r) inside each slab between consecutive edges: (n_spheres, n_slabs)."""
+    lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
+    hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
+    cap = lambda x: np.pi * (r[:, None] ** 2 * x - x ** 3 / 3)  # integral of pi (r^2 - x^2) dx
+    return cap(hi) - cap(lo)
+
+
+class ProfileSampler:
+    def __init__(self, ids, large, z0, h, n_layers, walls=()):
+        self.ids = list(ids)
+        self.large = np.asarray(large, bool)
+        self.edges = z0 + h * np.arange(n_layers + 1)
+        self.walls = list(walls)  # SmoothWall engines, whose contacts add to the stress
+        self.n = 0
+        self.sums = {f: np.zeros(n_layers) for f in FIELDS}
+        self.sq = {f: np.zeros(n_layers) for f in FIELDS}
+
+    @property
+    def centres(self):
+        return 0.5 * (self.edges[1:] + self.edges[:-1])
+
+    def sample(self):
+        bodies = [O.bodies[i] for i in self.ids]
+        z = np.array([b.state.pos[2] for b in bodies])
+        v = np.array([tuple(b.state.vel) for b in bodies])
+        r = np.array([b.shape.radius for b in bodies])
+        dz = self.edges[1] - self.edges[0]
+        area = O.cell.hSize[0, 0] * O.cell.hSize[1, 1]
+        vol = slab_volumes(z, r, self.edges)
+        solid = vol.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_v = (vol.T @ v) / solid[:, None]
+            u = mean_v[:, 0]
+            cl = vol[self.large].sum(axis=0) / solid
+        phi = solid / (area * dz)
+        nz = len(self.centres)
+        mv = np.nan_to_num(mean_v)
+        stress = _utils.getStressProfile(area * dz, nz, dz, self.edges[0], list(mv[:, 0]), list(mv[:, 1]), list(mv[:, 2]))[0]
+        szz = np.array([s[2, 2] for s in stress])
+        for w in self.walls:
+            szz += np.array(w.stressProfile(area * dz, nz, dz, self.edges[0]))
+        p = -szz
+        values = dict(u=u, phi=phi, c_l=cl, p=p, gdot=model.gradient(u, self.centres), dpdz=model.gradient(p, self.centres))
+        values["dgdz"] = model.gradient(values["gdot"], self.centres)
+        for f in FIELDS:
+            self.sums[f] += values[f]
+            self.sq[f] += values[f] ** 2
+        self.n += 1
+
+    def result(self):
+        """Means and standard deviations over the samples: {field: array, field + '_std': array}, plus 'z'."""
+        out = {"z": self.centres, "samples": self.n}
+        for f in FIELDS:
+            m = self.sums[f] / self.n if self.n else np.full_like(self.sums[f], np.nan)
+            var = (self.sq[f] - self.n * m ** 2) / (self.n - 1) if self.n > 1 else np.full_like(m, np.nan)
+            out[f], out[f + "_std"] = m, np.sqrt(np.maximum(var, 0))
+        return out
+
+    # checkpoints: the sums travel exactly (float64 arrays in an npz)
+    def state(self):
+        d = {"n": np.array(self.n), "edges": self.edges}
+        for f in FIELDS:
+            d["sum_" + f], d["sq_" + f] = self.sums[f], self.sq[f]
+        return d
+
+    def restore(self, d):
+        self.n = int(d["n"])
+        self.edges = np.array(d["edges"])
+        for f in FIELDS:
+            self.sums[f], self.sq[f] = np.array(d["sum_" + f]), np.array(d["sq_" + f])

@@ -1,0 +1,211 @@
+"""Scene builders for the paper's flows: composable pieces, each adding only what a flow calls for.
+
+    material -> bed packing -> walls -> settling -> engines of the flow (shear onset at t = 0)
+
+Must run inside YADE (build/yade-segforce). Everything is SI; Params (segforce.flows) carries the numbers.
+"""
+import math
+import time
+
+import numpy as np
+from yade import pack, utils
+from yade.minieigenHP import Matrix3, Vector3
+from yade.wrapper import *  # noqa: F401,F403  (YADE's classes and ours)
+
+from segforce.flows import G0
+
+O = Omega()
+LARGE_MASK = 4  # groupMask bit of the large species (all bodies also carry bit 1, so that they interact)
+WALL_LAYER = 2.5  # rough wall thickness [d_l]
+CLOUD_STRETCH = 2.2  # the loose cloud the bed settles from is this many times taller than the bed
+
+
+class Bed:
+    """What a built scene knows of itself (ids, species, walls, heights); the run driver keeps it with checkpoints."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def material(p):
+    """The paper's linear spring-dashpot: ViscElMat's tc/en/et give kn, cn, ks = 2/7 kn (et = en);
+    frictionAngle is in radians (its default 0.5 rad would be mu = 0.546, not 0.5)."""
+    return O.materials.append(ViscElMat(tc=p.tc, en=p.en, et=p.en, frictionAngle=math.atan(p.mu), density=p.rho, label="particles"))
+
+
+def periodic_cell(p, extent):
+    """Periodic in x and y. YADE's cell is periodic in z too: make it twice as tall as everything in it."""
+    O.periodic = True
+    O.cell.hSize = Matrix3(p.length, 0, 0, 0, p.width, 0, 0, 0, 2 * extent)
+
+
+def _cloud_slab(sp, p, z0, z1, cl, vol, rng):
+    """Add to SpherePack sp the large then the small spheres of a slab holding solid volume vol at large fraction cl."""
+    v_l = math.pi / 6 * p.d_l ** 3 * (1 + p.spread ** 2)  # mean volume of a uniform +-spread diameter: (1 + s^2) d^3
+    v_s = math.pi / 6 * p.d_s ** 3 * (1 + p.spread ** 2)
+    n_l, n_s = int(round(cl * vol / v_l)), int(round((1 - cl) * vol / v_s))
+    lo, hi = (0, 0, z0), (p.length, p.width, z1)
+    for n, d, kind in ((n_l, p.d_l, 1), (n_s, p.d_s, 0)):
+        if n == 0:
+            continue
+        got = sp.makeCloud(lo, hi, rMean=d / 2, rRelFuzz=p.spread, num=n, seed=int(rng.integers(1 << 30)))
+        if got < n:
+            raise RuntimeError("could not place %d spheres of %g mm in the loose cloud (got %d): lower CLOUD_STRETCH's density" % (n, 1e3 * d, got))
+
+
+def packing(p, phi_pack=0.58):
+    """A loose cloud of the bed's spheres in 0 <= z <= CLOUD_STRETCH H, with the requested concentration profile
+    (slab by slab, mapped from the final height). Returns a SpherePack; large spheres are those with r > r_cut."""
+    rng = np.random.default_rng(p.seed)
+    sp = pack.SpherePack()
+    n_slabs = 1 if p.cl_profile == "uniform" else 10
+    slab_vol = phi_pack * p.length * p.width * p.height / n_slabs
+    for j in range(n_slabs):
+        zeta = (j + 0.5) / n_slabs
+        z0 = CLOUD_STRETCH * p.height * j / n_slabs
+        z1 = CLOUD_STRETCH * p.height * (j + 1) / n_slabs
+        _cloud_slab(sp, p, z0, z1, p.cl_at(zeta), slab_vol, rng)
+    return sp
+
+
+def add_bed(p, sp, mat):
+    """Spheres of the SpherePack into the scene, large ones tagged with LARGE_MASK. Returns (ids, is_large)."""
+    r_cut = 0.5 * (p.d_l * (1 - p.spread) + p.d_s * (1 + p.spread)) / 2
+    ids, large = [], []
+    for c, r in sp:
+        b = utils.sphere(c, r, material=mat)
+        is_large = r > r_cut
+        b.mask = 1 | LARGE_MASK if is_large else 1
+        ids.append(O.bodies.append(b))
+        large.append(is_large)
+    return ids, np.array(large)
+
+
+def rough_wall(p, mat, z_inner, side, rng):
+    """A rigid rough wall WALL_LAYER d_l thick of bonded large and small spheres (a clump), inner surface at
+    z_inner, on the side -1 (below the bed) or +1 (above it). Two offset square layers of large spheres at its
+    back keep small spheres from passing through; a random layer of both species makes its face rough.
+    Returns the clump's id."""
+    spheres = []
+    nx, ny = max(1, int(p.length / p.d_l)), max(1, int(p.width / p.d_l))
+    ax, ay = p.length / nx, p.width / ny
+    r = p.d_l / 2
+    back = z_inner + side * (WALL_LAYER * p.d_l - r)
+    for k, z in enumerate((back, back - side * ax / math.sqrt(2))):  # body-centred stacking: no straight gaps
+        off = 0.5 * k
+        for i in range(nx):
+            for j in range(ny):
+                spheres.append(((i + 0.5 + off) * ax % p.length, (j + 0.5 + off) * ay % p.width, z, r))
+    face = pack.SpherePack()
+    # the random face reaches into the back layers (members of one clump may overlap) so that large spheres fit
+    zlo, zhi = sorted((z_inner, back - side * ax / math.sqrt(2)))
+    face_vol = 0.25 * p.length * p.width * (zhi - zlo)
+    for d, share in ((p.d_l, 0.5), (p.d_s, 0.5)):
+        n = int(share * face_vol / (math.pi / 6 * d ** 3))
+        if n:
+            face.makeCloud((0, 0, zlo), (p.length, p.width, zhi), rMean=d / 2, rRelFuzz=p.spread, num=n, seed=int(rng.integers(1 << 30)))
+    spheres += [(c[0], c[1], c[2], rr) for c, rr in face]
+    members = [utils.sphere((x, y, z), rr, material=mat) for x, y, z, rr in spheres]
+    clump, _ = O.bodies.appendClumped(members)
+    return clump
+
+
+def settle(p, bed, gravity=(0.0, 0.0, -5 * G0), max_time=1.0, log=print):
+    """Let the cloud fall onto the bottom wall under a strong gravity with numerical damping (settling only),
+    until the spheres are nearly at rest. The engines of the flow are not there yet."""
+    newton = [e for e in O.engines if isinstance(e, NewtonIntegrator)][0]
+    newton.gravity, newton.damping = gravity, 0.3
+    t0, step = time.time(), 1000
+    while O.time < max_time:
+        O.run(step, True)
+        v = np.array([O.bodies[i].state.vel.norm() for i in bed.ids])
+        if v.mean() < 2e-3 * math.sqrt(G0 * p.height) and O.time > 0.02:
+            break
+    newton.damping = 0.0
+    top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in bed.ids)
+    log("settled in %.3f s simulated (%.0f s wall); bed top at %.2f d_l (target H = %g d_l)" % (O.time, time.time() - t0, top / p.d_l, p.H))
+    return top
+
+
+def contact_engines(p):
+    """Collider and contact loop of the paper's linear spring-dashpot (YADE's own), or their GPU replacement."""
+    if p.gpu:
+        from segforce import gpu
+        ok, why = gpu.available()
+        if not ok:
+            raise RuntimeError("--gpu refused: " + why)
+        return gpu.contact_engines(tc=p.tc, en=p.en, mu=p.mu)
+    return [InsertionSortCollider([Bo1_Sphere_Aabb()], label="collider"),
+            InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_ViscElMat_ViscElMat_ViscElPhys()], [Law2_ScGeom_ViscElPhys_Basic()], label="contacts")]
+
+
+def build(p, log=print):
+    """The scene of flow p.flow at shear onset (t = 0): returns a Bed."""
+    spec = p.spec
+    O.reset()
+    mat = material(p)
+    wall_extent = WALL_LAYER * p.d_l if spec.walls == "rough" else 0.0
+    periodic_cell(p, CLOUD_STRETCH * p.height + 4 * wall_extent + 4 * p.d_l)
+    rng = np.random.default_rng(p.seed + 7919)
+    sp = packing(p)
+    ids, large = add_bed(p, sp, mat)  # makeCloud keeps whole spheres in its box: all above the bottom face z = 0
+    bed = Bed(ids=ids, large=large, bottom_clump=-1, top_clump=-1, top_clump_z0=None)
+    O.engines = [ForceResetter()] + contact_engines(p)
+    if spec.walls == "smooth":
+        O.engines += [SmoothWall(z=0, normal=1, tc=p.tc, en=p.en, label="wallBottom")]
+    else:
+        bed.bottom_clump = rough_wall(p, mat, 0.0, -1, rng)
+        O.bodies[bed.bottom_clump].state.blockedDOFs = "xyzXYZ"
+    O.engines += [NewtonIntegrator(gravity=(0, 0, -5 * G0), damping=0.3, label="newton")]
+    O.dt = p.time_step
+    top = settle(p, bed, log=log)
+
+    # the top of the flow
+    extra = []
+    if spec.top in ("lid", "fixed"):
+        if spec.walls == "smooth":
+            extra.append(SmoothWall(z=top, normal=-1, tc=p.tc, en=p.en, pressure=p.overburden, label="wallTop"))
+        else:
+            bed.top_clump = rough_wall(p, mat, top, +1, rng)
+            wall = O.bodies[bed.top_clump]
+            z_placed = wall.state.pos[2]
+            wall.state.blockedDOFs = "xyXYZ" if spec.top == "lid" else "xyzXYZ"
+            if spec.top == "lid":  # P0 A on the lid; with gravity, its own weight is taken off: the bed feels P0
+                lid = p.overburden * p.length * p.width + wall.state.mass * p.gravity[2]
+                extra.append(ForceEngine(ids=[bed.top_clump], force=(0, 0, -lid), label="overburden"))
+    bed.gap = top if spec.top == "fixed" else float("nan")
+    O.engines = O.engines[:-1] + extra + O.engines[-1:]
+    # relax under the flow's gravity and overburden before the shear starts
+    newton = O.engines[-1]
+    newton.gravity, newton.damping = p.gravity, 0.3
+    O.run(int(0.01 / O.dt), True)
+    newton.damping = 0.0
+    if spec.top == "lid":  # the gap the lid settled at
+        if spec.walls == "smooth":
+            top = O.engines[[e.label for e in O.engines].index("wallTop")].z
+        else:
+            bed.top_clump_z0 = O.bodies[bed.top_clump].state.pos[2]  # the rough lid's height is H + (z - z0)
+            top += bed.top_clump_z0 - z_placed
+    elif spec.top == "free":
+        top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in ids)
+
+    # shear onset
+    layers = LayerRestoringForce(k=p.k, layerThickness=2.5 * p.d_l, zBottom=0.0, largeMask=LARGE_MASK, avgStart=p.avg_start,
+                                 avgEnd=p.avg_end, samplePeriod=p.sample, label="restoring")
+    flow_engines = [layers]
+    H = top
+    if spec.controlled:
+        kv_top, kv_bottom = p.gains
+        stab = VelocityProfileStabilizer(profile=spec.velocity, U=p.U, H=H, zBottom=0.0, kvTop=kv_top, kvBottom=kv_bottom,
+                                         label="stabilizer", **({"expU0": p.exp_u0} if spec.velocity == "exponential" else {}))
+        flow_engines.insert(0, stab)
+        for i in ids:  # start from the imposed profile: the stabilizer then only holds it
+            s = O.bodies[i].state
+            s.vel = Vector3(stab.velocityAt(s.pos[2]), 0, 0)
+    if spec.wall_velocity == "shear":
+        O.bodies[bed.bottom_clump].state.vel = Vector3(-p.U, 0, 0)
+        O.bodies[bed.top_clump].state.vel = Vector3(p.U, 0, 0)
+    O.engines = O.engines[:-1] + flow_engines + O.engines[-1:]
+    O.resetTime()
+    bed.H = H
+    return bed

@@ -1,0 +1,5 @@
+"""Flow (a - controlled linear profile with gravity) of the paper. Run: build/yade-segforce -n -x scripts/linear-gravity.py [--size smoke|reduced|paper] [options];
+--help lists the options (all SI; box sizes in large diameters)."""
+from segforce.run import main
+
+main("linear-gravity")

@@ -1,0 +1,5 @@
+"""Flow (e - wall-driven shear, g = 0) of the paper. Run: build/yade-segforce -n -x scripts/wall-driven.py [--size smoke|reduced|paper] [options];
+--help lists the options (all SI; box sizes in large diameters)."""
+from segforce.run import main
+
+main("wall-driven")
