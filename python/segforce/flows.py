@@ -97,6 +97,7 @@ class Params:
     out: str = ""
     checkpoint_every: float = 900.0  # wall-clock seconds between checkpoints
     progress_every: float = 5.0      # wall-clock seconds between progress lines
+    restart_every: float = float("nan")  # simulated seconds between restart points (see run.Run.restart_point); nan: 0.05 s
     stop_at: float = float("nan")    # simulated time at which to checkpoint and stop, as if interrupted (tests)
     changes: tuple = ()        # what the preset changed against the paper (filled by make_params)
 
@@ -124,6 +125,10 @@ class Params:
     @property
     def time_step(self):
         return self.tc / 50 if math.isnan(self.dt) else self.dt
+
+    @property
+    def restart_interval(self):
+        return 0.05 if math.isnan(self.restart_every) else self.restart_every
 
     @property
     def duration(self):
@@ -217,6 +222,8 @@ def _parser(flow, preset):
     p.add_argument("--resume", metavar="DIR", default=None, help="continue the run checkpointed in DIR")
     add("checkpoint_every", "wall-clock seconds between checkpoints", type=float)
     add("progress_every", "wall-clock seconds between progress lines", type=float)
+    add("restart_every", "simulated seconds between restart points: runs are bit-identical when resumed from a checkpoint taken "
+        "there; checkpoints and signals wait for the next one (default 0.05 s)", type=float)
     add("stop_at", argparse.SUPPRESS, type=float)
     return p
 
@@ -282,3 +289,4 @@ def validate(p):
     need(p.sample > 0 and p.sample < p.avg_end - p.avg_start, "sample must be > 0 s and shorter than the averaging window")
     need(math.isnan(p.t_end) or p.t_end >= p.avg_end, "t_end must be >= avg_end")
     need(min(p.gains) >= 0, "stabilizer gains must be >= 0 kg/s")
+    need(p.restart_interval >= p.time_step, "restart_every must be >= dt")

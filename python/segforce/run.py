@@ -60,6 +60,7 @@ class Run:
     def __init__(self, p, out, log):
         self.p, self.out, self.log = p, out, log
         self.stop_signal = None
+        self.stop_signal_count = 0
         self.wall_used = 0.0  # wall seconds of simulation in earlier sessions of this run (resumes)
         self.lid = []         # lid height at each sample (lid flows)
         self.k_next = 0       # index of the next sample on the grid avg_start + k sample
@@ -70,10 +71,10 @@ class Run:
         p = self.p
         self.bed = scene.build(p, log=self.log)
         self.sampler = self._new_sampler()
-        self.save_checkpoint("settled")
+        self.restart_point("settled")  # t = 0: the first restart point
 
     def _new_sampler(self):
-        walls = [w for w in (_engine("wallBottom"), _engine("wallTop")) if w is not None]
+        walls = [w for w in ("wallBottom", "wallTop") if _engine(w) is not None]
         n_layers = int(math.ceil(self.bed.H / (2.5 * self.p.d_l) - 1e-9))
         return ProfileSampler(self.bed.ids, self.bed.large, 0.0, 2.5 * self.p.d_l, n_layers, walls)
 
@@ -100,6 +101,7 @@ class Run:
         d = dict(ck["params"])
         d["changes"] = tuple(d.get("changes", ()))
         d = {k: (float("nan") if v is None and isinstance(getattr(flows.Params, k, 0.0), float) else v) for k, v in d.items()}
+        d["stop_at"] = float("nan")  # a stop is one-shot: the resumed run goes on to the end
         p = flows.Params(**d)
         flows.validate(p)
         run = cls(p, out, log)
@@ -113,7 +115,7 @@ class Run:
         run.lid = list(st["lid"])
         run.wall_used = ck["wall_used"]
         run.k_next = ck["k_next"]
-        log("resumed %s at t = %.4f s (step %d) from %s" % (p.flow, O.time, O.iter, out))
+        log("resumed %s at t = %.4f s (step %d) from %s (%s)" % (p.flow, O.time, O.iter, out, ck["why"]))
         return run
 
     # ---- the loop ----
@@ -150,29 +152,43 @@ class Run:
             raise RunFailed("sphere #%d escaped the domain (z = %.4g m, allowed %.4g to %.4g m) at t = %.5f s" % (b.ids[i], pos[i, 2], floor, ceiling, O.time))
         self.escape_checks += 1
 
+    def restart_point(self, checkpoint_why=None):
+        """Replace the scene by a copy of itself through YADE's own serialization, as a resume from a checkpoint does.
+        YADE does not save all of its state (its collider rebuilds the interaction list after a load, so forces are
+        summed in another order): a scene that went through O.save/O.load continues differently at the level of
+        rounding. Doing it at the same simulated times in every run makes runs of the same parameters identical to
+        the bit, whether or not they were interrupted and resumed there."""
+        if checkpoint_why:
+            self.save_checkpoint(checkpoint_why)
+            O.load(os.path.join(self.out, "checkpoint.bin.gz"))
+        else:
+            O.saveTmp("segforce-restart")
+            O.loadTmp("segforce-restart")
+
     def loop(self):
         p = self.p
         dt = O.dt
         n_particles = len(self.bed.ids)
-        grid = lambda k: p.avg_start + k * p.sample
+        sample_time = lambda k: p.avg_start + k * p.sample
+        restart_time = lambda m: m * p.restart_interval
+        m_next = int(math.floor(O.time / p.restart_interval + 0.5)) + 1  # the run starts or resumes on a restart point
         self.t_start = time.time()
         last_progress = last_ckpt = self.t_start
-        steps_at_start, rate = O.iter, None
+        steps_at_start = O.iter
         chunk = max(20, int(PARTICLE_STEPS_PER_S * p.progress_every / n_particles))
-        wall_top = _engine("wallTop")
+        stop_at = restart_time(math.ceil(p.stop_at / p.restart_interval - 1e-9)) if math.isfinite(p.stop_at) else math.inf
         while O.time < p.duration - 0.5 * dt:
-            targets = [p.duration]
-            if grid(self.k_next) <= p.avg_end + 0.5 * dt:
-                targets.append(grid(self.k_next))
-            if math.isfinite(p.stop_at):
-                targets.append(p.stop_at)
-            if wall_top is not None and O.time < p.avg_start:
+            targets = [p.duration, restart_time(m_next)]
+            if sample_time(self.k_next) <= p.avg_end + 0.5 * dt:
+                targets.append(sample_time(self.k_next))
+            if O.time < p.avg_start:
                 targets.append(p.avg_start)
             n = max(1, min(chunk, int(math.ceil((min(targets) - O.time) / dt - 1e-9))))
             O.run(n, True)
+            wall_top = _engine("wallTop")
             if wall_top is not None and abs(O.time - p.avg_start) < 0.5 * dt:
                 wall_top.resetAverage()  # the lid's mean force over the averaging window
-            if grid(self.k_next) <= p.avg_end + 0.5 * dt and O.time >= grid(self.k_next) - 0.5 * dt:
+            if sample_time(self.k_next) <= p.avg_end + 0.5 * dt and O.time >= sample_time(self.k_next) - 0.5 * dt:
                 self.check_health()
                 self.sampler.sample()
                 h = self.lid_height()
@@ -188,14 +204,21 @@ class Run:
                          % (O.time, p.duration, 100 * O.time / p.duration, rate, rate * n_particles / 1e6, _hms(eta)))
                 chunk = max(20, int(rate * p.progress_every))
                 last_progress = now
-            if self.stop_signal or now - last_ckpt >= p.checkpoint_every:
-                self.save_checkpoint("signal %d" % self.stop_signal if self.stop_signal else "periodic")
-                last_ckpt = now
+            if self.stop_signal and self.stop_signal_count > 1:  # a second signal: stop now, off the restart grid
+                self.save_checkpoint("signal %d, off the restart grid: a resumed run is valid but not bit-identical" % self.stop_signal)
+                return "interrupted"
+            if O.time >= restart_time(m_next) - 0.5 * dt:
+                m_next += 1
+                done = O.time >= stop_at - 0.5 * dt
+                why = "stop_at" if done else "signal %d" % self.stop_signal if self.stop_signal else \
+                    "periodic" if now - last_ckpt >= p.checkpoint_every else None
+                self.restart_point(why)
+                if why:
+                    last_ckpt = time.time()
+                if done:
+                    return "stopped"
                 if self.stop_signal:
                     return "interrupted"
-            if math.isfinite(p.stop_at) and O.time >= p.stop_at - 0.5 * dt:
-                self.save_checkpoint("stop_at")
-                return "stopped"
         self.check_health()
         return "finished"
 
@@ -274,7 +297,11 @@ def main(flow, argv=None):
         for c in p.changes:
             log("  reduced box: " + c)
         run = Run(p, out, log)
-    handler = lambda sig, frame: setattr(run, "stop_signal", sig)
+    def handler(sig, frame):
+        run.stop_signal, run.stop_signal_count = sig, run.stop_signal_count + 1
+        if run.stop_signal_count == 1:
+            print("[segforce] signal %d: checkpointing at the next restart point (t = multiple of %g s); signal again to stop at once"
+                  % (sig, run.p.restart_interval), flush=True)
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, handler)
     try:

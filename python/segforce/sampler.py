@@ -18,6 +18,15 @@ O = Omega()
 FIELDS = ("u", "phi", "c_l", "p", "gdot", "dgdz", "dpdz")
 
 
+def _gradient(f, z):
+    """The paper's finite differences over the layers that hold spheres (a free surface leaves empty ones: NaN)."""
+    out = np.full_like(f, np.nan)
+    ok = np.isfinite(f)
+    if ok.sum() >= 2:
+        out[ok] = model.gradient(f[ok], z[ok])
+    return out
+
+
 def slab_volumes(z, r, edges):
     """Volume of each sphere (centres z, radii r) inside each slab between consecutive edges: (n_spheres, n_slabs)."""
     lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
@@ -31,7 +40,7 @@ class ProfileSampler:
         self.ids = list(ids)
         self.large = np.asarray(large, bool)
         self.edges = z0 + h * np.arange(n_layers + 1)
-        self.walls = list(walls)  # SmoothWall engines, whose contacts add to the stress
+        self.walls = list(walls)  # labels of the SmoothWall engines, whose contacts add to the stress
         self.n = 0
         self.sums = {f: np.zeros(n_layers) for f in FIELDS}
         self.sq = {f: np.zeros(n_layers) for f in FIELDS}
@@ -58,11 +67,12 @@ class ProfileSampler:
         mv = np.nan_to_num(mean_v)
         stress = _utils.getStressProfile(area * dz, nz, dz, self.edges[0], list(mv[:, 0]), list(mv[:, 1]), list(mv[:, 2]))[0]
         szz = np.array([s[2, 2] for s in stress])
-        for w in self.walls:
+        for w in (e for e in O.engines if e.label in self.walls):  # looked up each time: a reload replaces the engines
             szz += np.array(w.stressProfile(area * dz, nz, dz, self.edges[0]))
         p = -szz
-        values = dict(u=u, phi=phi, c_l=cl, p=p, gdot=model.gradient(u, self.centres), dpdz=model.gradient(p, self.centres))
-        values["dgdz"] = model.gradient(values["gdot"], self.centres)
+        p[solid == 0] = np.nan  # an empty layer has no pressure to speak of
+        values = dict(u=u, phi=phi, c_l=cl, p=p, gdot=_gradient(u, self.centres), dpdz=_gradient(p, self.centres))
+        values["dgdz"] = _gradient(values["gdot"], self.centres)
         for f in FIELDS:
             self.sums[f] += values[f]
             self.sq[f] += values[f] ** 2

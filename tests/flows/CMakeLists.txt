@@ -1,0 +1,17 @@
+# Flow scripts. Default suite: parameters, every flow at smoke size, resume. Label 'reduced': the physics group
+# on reduced boxes (hours on 2 cores; see README), left out of CI.
+set(FLOW_ENV "SEGFORCE_BUILD_DIR=${CMAKE_BINARY_DIR};SEGFORCE_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONPATH=${SEGFORCE_PYTHONPATH}")
+add_test(NAME flows_params COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_params.py)
+set_tests_properties(flows_params PROPERTIES LABELS "flows" TIMEOUT 300 ENVIRONMENT "${FLOW_ENV}")
+foreach(flow linear-gravity exponential parabolic exponential-gravity wall-driven wall-driven-gravity vertical-chute inclined-chute)
+  add_test(NAME flow_smoke_${flow} COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_smoke.py ${flow})
+  set_tests_properties(flow_smoke_${flow} PROPERTIES LABELS "flows;smoke" TIMEOUT 1500 ENVIRONMENT "${FLOW_ENV}")
+endforeach()
+add_test(NAME flows_resume COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_resume.py)
+set_tests_properties(flows_resume PROPERTIES LABELS "flows" TIMEOUT 1500 ENVIRONMENT "${FLOW_ENV}")
+foreach(case "linear-gravity;1" "linear-gravity;2" "exponential;1" "parabolic;1" "exponential-gravity;1")
+  list(GET case 0 flow)
+  list(GET case 1 seed)
+  add_test(NAME flow_reduced_${flow}_${seed} COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_reduced.py ${flow} ${seed})
+  set_tests_properties(flow_reduced_${flow}_${seed} PROPERTIES LABELS "reduced" TIMEOUT 21600 ENVIRONMENT "${FLOW_ENV}")
+endforeach()

@@ -1,0 +1,81 @@
+"""Flow parameters: presets, the reduced-box scaling, and refusal of bad input before anything is simulated."""
+import math
+import os
+import subprocess
+import unittest
+
+from segforce import flows
+from segforce.flows import FLOWS, ParameterError, make_params
+
+LAUNCHER = os.path.join(os.environ["SEGFORCE_BUILD_DIR"], "yade-segforce")
+SCRIPTS = os.path.join(os.environ["SEGFORCE_SOURCE_DIR"], "scripts")
+
+
+class Presets(unittest.TestCase):
+    def test_paper_defaults(self):
+        p, _ = make_params("linear-gravity", [])
+        self.assertEqual((p.L, p.W, p.H, p.R, p.U, p.c_l, p.k, p.avg_start, p.avg_end), (35, 10, 50, 2, 20, 0.5, 100, 3, 5))
+        self.assertAlmostEqual(p.overburden, 0.5 * 1000 * 0.55 * 9.81 * 0.2)
+        self.assertEqual(p.gains, (0.01, 0.03))
+        self.assertEqual(p.changes, ())
+        self.assertAlmostEqual(p.time_step, 1.5e-4 / 50)
+        e, _ = make_params("wall-driven", [])
+        self.assertEqual((e.R, e.U, e.avg_start), (1.5, 10, 7))
+        self.assertAlmostEqual(e.overburden, 1000 * 0.55 * 9.81 * 0.2)
+        self.assertEqual(make_params("exponential", [])[0].gains, (0.02, 0.02))
+        h, _ = make_params("inclined-chute", [])
+        g = h.gravity
+        self.assertAlmostEqual(math.degrees(math.atan2(g[0], -g[2])), 28)
+        self.assertAlmostEqual(math.hypot(g[0], g[2]), 9.81)
+
+    def test_reduced_box_keeps_the_inertial_number(self):
+        paper, _ = make_params("linear-gravity", [])
+        small, _ = make_params("linear-gravity", ["--size", "smoke"])
+        # I ~ (U/H) d / sqrt(P0/rho) with P0 ~ H: the same at both sizes
+        I = lambda p: (p.U / p.height) * p.d_l / math.sqrt(p.overburden / p.rho)
+        self.assertAlmostEqual(I(small) / I(paper), 1, places=12)
+        self.assertTrue(any("inertial number" in c for c in small.changes))
+        self.assertEqual(make_params("linear-gravity", ["--size", "smoke", "--U", "3"])[0].U, 3)
+
+    def test_concentration_profiles(self):
+        for prof, bottom, mid, top in (("uniform", 0.5, 0.5, 0.5), ("increasing", 0.8, 0.5, 0.2), ("decreasing", 0.2, 0.5, 0.8),
+                                       ("v-shaped", 0.8, 0.2, 0.8)):
+            p, _ = make_params("exponential-gravity", ["--cl-profile", prof])
+            self.assertAlmostEqual(p.cl_at(0), bottom)
+            self.assertAlmostEqual(p.cl_at(0.5), mid)
+            self.assertAlmostEqual(p.cl_at(1), top)
+
+
+class Refused(unittest.TestCase):
+    def refused(self, flow, argv, pattern):
+        with self.assertRaisesRegex(ParameterError, pattern):
+            make_params(flow, argv)
+
+    def test_bad_values(self):
+        self.refused("linear-gravity", ["--R", "1"], "R = d_l/d_s must be > 1")
+        self.refused("linear-gravity", ["--R", "-2"], "R = d_l/d_s must be > 1")
+        self.refused("linear-gravity", ["--c-l", "1.5"], r"c_l must lie in \[0, 1\]")
+        self.refused("linear-gravity", ["--c-l", "-0.1"], r"c_l must lie in \[0, 1\]")
+        self.refused("linear-gravity", ["--H", "4"], "too small for two layers")
+        self.refused("inclined-chute", ["--theta", "15"], "does not flow steadily")
+        self.refused("linear-gravity", ["--avg-start", "2", "--avg-end", "1"], "averaging window")
+        self.refused("linear-gravity", ["--dt", "1e-4"], "dt = ")
+        self.refused("wall-driven", ["--U", "0"], "U must be > 0")
+        self.refused("nonsense", [], "unknown flow 'nonsense'")
+
+    def test_unknown_option_exits_before_simulating(self):
+        r = subprocess.run([LAUNCHER, "-n", "-x", os.path.join(SCRIPTS, "linear-gravity.py"), "--Rr", "2"], capture_output=True, text=True, timeout=120)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("unrecognized arguments: --Rr", r.stderr)
+        self.assertNotIn("settled", r.stdout)
+        r = subprocess.run([LAUNCHER, "-n", "-x", os.path.join(SCRIPTS, "parabolic.py"), "--R", "0.8"], capture_output=True, text=True, timeout=120)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("error: R = d_l/d_s must be > 1", r.stderr)
+
+    def test_every_flow_has_a_script(self):
+        for name in FLOWS:
+            self.assertTrue(os.path.exists(os.path.join(SCRIPTS, name + ".py")), name)
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)

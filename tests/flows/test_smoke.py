@@ -1,0 +1,108 @@
+"""One flow at smoke size, as CI can afford (~0.15 s simulated): it must run to the end with nothing escaping,
+bounded energy and no NaN, compose exactly the engines it calls for, hold its imposed profile or overburden, and
+(flow a) show the signs of gravity-driven segregation in the interior mean.
+
+Usage: test_smoke.py <flow>   (runs build/yade-segforce on scripts/<flow>.py --size smoke)"""
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+import numpy as np
+
+BUILD = os.environ["SEGFORCE_BUILD_DIR"]
+SCRIPTS = os.path.join(os.environ["SEGFORCE_SOURCE_DIR"], "scripts")
+FLOW = sys.argv.pop(1) if len(sys.argv) > 1 else "linear-gravity"
+
+CONTACTS = ["ForceResetter", "InsertionSortCollider", "InteractionLoop"]
+SMOOTH = CONTACTS + ["SmoothWall", "SmoothWall", "VelocityProfileStabilizer", "LayerRestoringForce", "NewtonIntegrator"]
+ENGINES = {
+    "linear-gravity": SMOOTH, "exponential": SMOOTH, "parabolic": SMOOTH, "exponential-gravity": SMOOTH,
+    "wall-driven": CONTACTS + ["ForceEngine", "LayerRestoringForce", "NewtonIntegrator"],
+    "wall-driven-gravity": CONTACTS + ["ForceEngine", "LayerRestoringForce", "NewtonIntegrator"],
+    "vertical-chute": CONTACTS + ["LayerRestoringForce", "NewtonIntegrator"],
+    "inclined-chute": CONTACTS + ["LayerRestoringForce", "NewtonIntegrator"],
+}
+
+
+def run_flow(flow, out, *extra):
+    r = subprocess.run([os.path.join(BUILD, "yade-segforce"), "-n", "-x", os.path.join(SCRIPTS, flow + ".py"), "--size", "smoke",
+                        "--out", out] + list(extra), capture_output=True, text=True, timeout=1200)
+    return r.returncode, r.stdout + r.stderr
+
+
+class Smoke(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.rc, cls.log = run_flow(FLOW, cls.tmp.name)
+        path = os.path.join(cls.tmp.name, "summary.json")
+        cls.s = json.load(open(path)) if os.path.exists(path) else {}
+        cls.layers = {k: np.array([np.nan if l[k] is None else l[k] for l in cls.s.get("layers", [])], float)
+                      for k in (cls.s["layers"][0] if cls.s.get("layers") else {})}
+
+    def test_runs_to_the_end(self):
+        self.assertEqual(self.rc, 0, self.log[-4000:])
+        self.assertIn("layers", self.s, self.s.get("error"))
+        self.assertGreater(self.s["checks"]["health_checks_passed"], 5)  # no escape, no NaN, no runaway speed
+        for f in ("forces.png", "forces.pdf", "profiles.csv", "checkpoint.bin.gz"):
+            self.assertTrue(os.path.getsize(os.path.join(self.tmp.name, f)) > 0, f)
+
+    def test_engines_are_the_flows_and_no_more(self):
+        self.assertEqual(self.s["engines"], ENGINES[FLOW])
+        g = self.s["params"]["flow"]
+        self.assertEqual(g, FLOW)
+
+    def test_no_nan_in_measured_interior(self):
+        inner = self.layers["touches_wall"] == 0
+        for k in ("F_l", "F_s", "u", "p", "c_l", "phi"):
+            self.assertTrue(np.isfinite(self.layers[k][inner]).all(), k)
+        self.assertGreater(self.s["samples"], 5)
+        ok = np.isfinite(self.layers["sum_rule_residual"])
+        self.assertTrue(ok.any())
+        self.assertLess(np.abs(self.layers["sum_rule_residual"][ok]).max(), 1e-9)  # bookkeeping identity of the measurement
+        self.assertTrue(((self.layers["phi"][inner] > 0.4) & (self.layers["phi"][inner] < 0.7)).all(), self.layers["phi"])  # dense
+
+    def test_controlled_profile_is_held(self):
+        if FLOW not in ("linear-gravity", "exponential", "parabolic", "exponential-gravity"):
+            self.skipTest("natural flow")
+        U, H = self.s["params"]["U"], self.s["H"]
+        z = self.layers["z"]
+        h = z[1] - z[0]
+        k = np.log(10)  # u(0) = 0.1 U
+        # the imposed profile averaged over each layer (what the layer average of the spheres' u should match)
+        prim = {"linear-gravity": lambda x: x ** 2 / 2, "exponential": lambda x: np.exp(k * (x - 1)) / k,
+                "exponential-gravity": lambda x: np.exp(k * (x - 1)) / k, "parabolic": lambda x: 4 * (x ** 2 / 2 - x ** 3 / 3)}[FLOW]
+        lo, hi = np.clip((z - h / 2) / H, 0, 1), np.clip((z + h / 2) / H, 0, 1)
+        imposed = U * (prim(hi) - prim(lo)) / (hi - lo)
+        inner = self.layers["touches_wall"] == 0
+        err = np.abs(self.layers["u"] - imposed)[inner] / U
+        # within 2 % of U (the paper's imposed-profile match, after 0.01 s; samples start at 0.05 s); the parabolic
+        # profile's curvature is held less tightly (the paper: only its middle two thirds follow it), 4 %
+        self.assertLess(err.max(), 0.04 if FLOW == "parabolic" else 0.02, err)
+
+    def test_lid_holds_the_overburden(self):
+        lid = self.s["lid"]
+        if self.s["params"]["flow"] not in ("linear-gravity", "exponential-gravity", "wall-driven", "wall-driven-gravity"):
+            self.assertIsNone(lid)
+            self.skipTest("no lid")
+        H = self.s["H"]
+        self.assertLess(lid["relative_fluctuation"], 0.02)  # the height after dilation, reported in summary.json
+        self.assertLess((lid["max_height"] - lid["min_height"]) / H, 0.05)
+        if "mean_pressure_over_P0" in lid:  # smooth lids measure their contact force
+            self.assertAlmostEqual(lid["mean_pressure_over_P0"], 1, delta=0.05)
+
+    def test_gravity_driven_segregation_signs(self):
+        if FLOW != "linear-gravity":
+            self.skipTest("asserted at smoke size for flow a only")
+        inner = self.s["interior"]
+        self.assertGreaterEqual(inner["layers"], 2)
+        self.assertGreater(inner["F_l"], 1.0)
+        self.assertLess(inner["F_s"], 1.0)
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
