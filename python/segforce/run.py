@@ -276,8 +276,31 @@ def _f(x):
     return "n/a" if x is None else "%.3f" % x
 
 
+def batch_argv():
+    """Options from the parameter table of yade-batch (YADE_BATCH=table:line): columns are option names (R, c_l,
+    avg_end, ...), '*' keeps the default, 'description' and '!'-columns are not options; each job writes to
+    results/batch/<description> unless the table has an 'out' column."""
+    spec = os.environ.get("YADE_BATCH")
+    if not spec:
+        return []
+    from yade.utils import TableParamReader
+    table, line = spec.rsplit(":", 1)
+    row = TableParamReader(table).paramDict()[int(line)]
+    argv = []
+    for col, val in row.items():
+        if col == "description" or col.startswith("!") or val == "*":
+            continue
+        if col == "gpu":
+            argv += ["--gpu"] if val.lower() in ("1", "true", "yes") else []
+        else:
+            argv += ["--" + col.replace("_", "-"), val]
+    if "--out" not in argv:
+        argv += ["--out", os.path.join("results", "batch", row["description"])]
+    return argv
+
+
 def main(flow, argv=None):
-    argv = sys.argv[1:] if argv is None else argv
+    argv = (sys.argv[1:] if argv is None else argv) + batch_argv()
     try:
         p, resume = flows.make_params(flow, argv)
     except ParameterError as e:
