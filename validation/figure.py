@@ -4,7 +4,7 @@ its data (CSV), the figure (PNG + PDF) and metrics (JSON) into results/figures/<
     python3 validation/figure.py fig3 --size reduced [--jobs 2] [--out DIR]
     python3 validation/figure.py all --size reduced
 
-(with PYTHONPATH=python:build/python, or through tools/figure.sh). Finished runs with the same options are reused,
+(with PYTHONPATH=python:build/python). Finished runs with the same options are reused,
 so figures that share flows (2 and 3, 7 and 8) cost them once. Figures:
     fig1  F^g against c_i at R = 2 in uniform shear: intruder limits, tanh curves, DEM points of flow (a) at c_l = 0.2, 0.5, 0.8
     fig2  flow fields (u, gdot, dgdot/dz, p, c_l, phi) of flows a-d at R = 2, imposed against measured

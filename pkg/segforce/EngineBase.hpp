@@ -143,6 +143,12 @@ public:
 		EngineBase<Derived>::attributeNames().push_back(name);
 		return *this;
 	}
+	// A read-only property computed by fn(const Derived&) -> R (state the engine exposes, such as a count).
+	template <class R, class F> PyEngineClass& readonly(const char* name, F fn, const char* doc)
+	{
+		cls_.add_property(name, py::make_function(fn, py::default_call_policies(), boost::mpl::vector<R, const Derived&>()), doc);
+		return *this;
+	}
 	Class& cls() { return cls_; }
 
 private:

@@ -262,13 +262,9 @@ void LayerRestoringForce::pyRegisterClass(py::object scope)
 	                    "F_s_std (segregation forces over m_i g0 and their standard deviations over the samples), n_l, n_s (sample counts; 0 "
 	                    "where a species is missing, its values then NaN), sum_rule_residual (c_l F_l + c_s F_s - cos_theta); and the scalars "
 	                    "cos_theta, layer_thickness [m], z_bottom [m].")
-	        .def("layerOf", &LayerRestoringForce::layerOfBody, py::arg("id"), "Layer index of body id, -1 if it takes no part.")
-	        .add_property("nLayers", py::make_function([](const LayerRestoringForce& e) { return int(e.nL_.size()); },
-	                                                   py::default_call_policies(), boost::mpl::vector<int, const LayerRestoringForce&>()),
-	                      "Number of layers (0 before the first step).")
-	        .add_property("reassigned", py::make_function([](const LayerRestoringForce& e) { return e.reassigned_; },
-	                                                      py::default_call_policies(), boost::mpl::vector<bool, const LayerRestoringForce&>()),
-	                      "Whether the single re-assignment has happened.");
+	        .def("layerOf", &LayerRestoringForce::layerOfBody, py::arg("id"), "Layer index of body id, -1 if it takes no part.");
+	c.readonly<int>("nLayers", [](const LayerRestoringForce& e) { return int(e.nL_.size()); }, "Number of layers (0 before the first step).")
+	        .readonly<bool>("reassigned", [](const LayerRestoringForce& e) { return e.reassigned_; }, "Whether the single re-assignment has happened.");
 }
 
 } // namespace segforce

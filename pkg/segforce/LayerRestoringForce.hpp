@@ -69,7 +69,7 @@ private:
 	void   restoreSpheres();
 	void   computeForces();
 	void   sample();
-	double cosTheta() const { return -gz_ / g0; }
+	double cosTheta() const { return -gz_ / g0 + 0.0; } // + 0.0: g = 0 gives +0, not -0
 };
 
 } // namespace segforce

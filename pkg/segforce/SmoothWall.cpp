@@ -143,13 +143,9 @@ void SmoothWall::pyRegisterClass(py::object scope)
 	        .def("resetAverage", &SmoothWall::resetAverage, "Start a new average of meanForce().")
 	        .def("stressProfile", &SmoothWall::stressProfile, (py::arg("volume"), py::arg("nCell"), py::arg("dz"), py::arg("zRef")),
 	             "sigma_zz [Pa] of the wall contacts in slabs [zRef + j dz, zRef + (j+1) dz) of the given volume (Love-Weber, compression "
-	             "negative), to add to yade._utils.getStressProfile, which ignores these contacts.")
-	        .add_property("contacts", py::make_function([](const SmoothWall& w) { return w.contacts_; }, py::default_call_policies(),
-	                                                    boost::mpl::vector<int, const SmoothWall&>()),
-	                      "Number of spheres touching the wall at the last step.")
-	        .add_property("averagedSteps", py::make_function([](const SmoothWall& w) { return w.steps_; }, py::default_call_policies(),
-	                                                         boost::mpl::vector<long, const SmoothWall&>()),
-	                      "Steps in meanForce().");
+	             "negative), to add to yade._utils.getStressProfile, which ignores these contacts.");
+	c.readonly<int>("contacts", [](const SmoothWall& w) { return w.contacts_; }, "Number of spheres touching the wall at the last step.")
+	        .readonly<long>("averagedSteps", [](const SmoothWall& w) { return w.steps_; }, "Steps in meanForce().");
 }
 
 } // namespace segforce

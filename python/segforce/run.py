@@ -307,6 +307,15 @@ def main(flow, argv=None):
         print("scripts/%s.py: error: %s" % (flow, e), file=sys.stderr)
         sys.exit(EXIT_BAD_PARAMS)
     segforce.require_plugin()
+    if p.gpu:  # refuse before anything is built
+        try:
+            from segforce import gpu
+            ok, why = gpu.available()
+        except ImportError as e:
+            ok, why = False, "this build has no GPU support (%s)" % e
+        if not ok:
+            print("scripts/%s.py: error: --gpu refused: %s" % (flow, why), file=sys.stderr)
+            sys.exit(EXIT_BAD_PARAMS)
     out = resume or _out_dir(p)
     os.makedirs(out, exist_ok=True)
     log = Log(os.path.join(out, "log.txt"))

@@ -166,4 +166,39 @@ class HardCases(unittest.TestCase):
         self.assertEqual(sum(p["N_l"]), large.sum())
 
 
+class ExtremeSizeRatios(unittest.TestCase):
+    def check(self, R, **species):
+        ids, large = frozen_mixture(n=300, R=R, seed=13)
+        for i, l in zip(ids, large):
+            O.bodies[i].mask = 5 if l else 1
+        eng = LayerRestoringForce(gravityZ=-G0, layerThickness=0.01, zBottom=0.0, samplePeriod=1e-6, **species)
+        O.engines = [ForceResetter(), eng]
+        steps(3)
+        p = eng.profile()
+        z, r, m = state(ids)
+        want = expected_forces(z, np.floor(z / 0.01).astype(int), large, 100.0)
+        np.testing.assert_allclose(applied_fz(ids), want, rtol=1e-12)
+        for l in range(eng.nLayers):
+            if p["n_l"][l]:
+                self.assertTrue(math.isfinite(p["F_l"][l]) and math.isfinite(p["F_s"][l]))
+                self.assertLess(abs(p["sum_rule_residual"][l]), 1e-11 * max(1, abs(p["F_l"][l]) + abs(p["F_s"][l])))
+
+    def test_nearly_equal_sizes_told_apart_by_tag(self):
+        self.check(1.01, largeMask=4)  # +-10 % spreads overlap: a radius threshold could not tell them apart
+
+    def test_large_size_ratio(self):
+        self.check(10.0, radiusThreshold=1e-3)
+
+    def test_one_sphere_of_each_species(self):
+        O.reset()
+        mat = material()
+        a = O.bodies.append(utils.sphere((0, 0, 0.003), 2e-3, material=mat))
+        b = O.bodies.append(utils.sphere((0, 0, 0.006), 1e-3, material=mat))
+        O.engines = [ForceResetter(), LayerRestoringForce(radiusThreshold=1.5e-3, gravityZ=-G0, layerThickness=0.01, zBottom=0)]
+        O.dt = 1e-6
+        steps(1)
+        self.assertAlmostEqual(O.forces.f(a)[2], -100 * (0.003 - 0.006), places=14)
+        self.assertAlmostEqual(O.forces.f(b)[2], 100 * (0.003 - 0.006), places=14)
+
+
 run_tests()
