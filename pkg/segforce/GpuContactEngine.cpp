@@ -189,12 +189,13 @@ void GpuContactEngine::setUp()
 		if (std::isnan(frictionAngle)) frictionAngle = law.frictionAngle;
 		validate(false);
 	}
-	if (std::isnan(skin)) skin = 0.5 * rMin; // InsertionSortCollider's default verletDist
+	if (std::isnan(skin)) skin = rMin; // best of 0.25, 0.5 and 1 r_min in benchmarks/gpu (R = 3, wall-driven shear)
 	ids_ = p.id;
 	dynamic_.assign(ids_.size(), 0);
 	for (std::size_t q = 0; q < ids_.size(); ++q)
 		dynamic_[q] = abi::isDynamic(scene, ids_[q]) && abi::clumpId(scene, ids_[q]) == -1;
 	bodySlots_ = slots;
+	residentSet_ = integrate, substepsSet_ = substeps;
 	configure();
 	system_->setParticles(p);
 	if (loaded_) system_->loadHistory(pending_), loaded_ = false, pending_.clear();
@@ -324,7 +325,8 @@ void GpuContactEngine::scatterForces()
 	const double  t0 = now();
 	const int     n  = int(ids_.size());
 	const double* f  = system_->hostForces();
-#pragma omp parallel for schedule(static) num_threads(threads())
+	// One thread: ForceContainer::addForce writes a per-thread maximum id that sits in one cache line for all
+	// threads, so parallel calls contend (measured on 16 cores: 1.7 ms for 20k spheres, against ~0.3 ms alone).
 	for (int q = 0; q < n; ++q) {
 		const Vector3r force(f[q], f[n + q], f[2 * n + q]), torque(f[3 * n + q], f[4 * n + q], f[5 * n + q]);
 		if (force != Vector3r::Zero()) abi::addForce(scene, ids_[q], force);
@@ -368,32 +370,34 @@ void GpuContactEngine::setFields()
 	gpu::LayerRestoring lr;
 	const bool          haveLrf = lrfC != nullptr;
 	if (haveLrf) {
-		// LayerRestoringForce keeps its membership private: derive it as it does, from the same positions at the
-		// same moment (its assignment ran earlier in this iteration), and check the per-layer counts against its own.
+		// LayerRestoringForce keeps its membership arrays private; its public layerOfBody() (a linear search,
+		// so O(N^2) over all spheres, spread over the threads) gives the layers, its public rule the species.
 		const bool reassigned = py::extract<bool>(lrf.attr("reassigned"));
 		if (!lrfSet_ || reassigned != lrfReassigned_) {
-			py::dict     prof = py::extract<py::dict>(lrf.attr("profile")());
-			const double h    = py::extract<double>(prof["layer_thickness"]);
-			const double z0   = py::extract<double>(prof["z_bottom"]);
-			if (std::isnan(h)) reject("LayerRestoringForce has not assigned layers yet: it must come before GpuContactEngine in O.engines");
+			py::dict prof = py::extract<py::dict>(lrf.attr("profile")());
+			if (std::isnan(static_cast<double>(py::extract<double>(prof["layer_thickness"]))))
+				reject("LayerRestoringForce has not assigned layers yet: it must come before GpuContactEngine in O.engines");
 			const int    L         = int(py::len(prof["z"]));
-			const int    largeMask = lrfC->largeMask, mask = lrfC->mask;
+			const int    largeMask = lrfC->largeMask;
 			const double rThr      = lrfC->radiusThreshold;
 			lr.k = lrfC->k, lr.nLayers = L;
 			lr.layer.assign(n, -1), lr.large.assign(n, 0), lr.nLarge.assign(L, 0), lr.nSmall.assign(L, 0);
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads())
 			for (int q = 0; q < n; ++q) {
-				const int id = ids_[q];
-				if (!dynamic_[q] || (abi::groupMask(scene, id) & mask) == 0) continue;
-				const bool large = largeMask != 0 ? (abi::groupMask(scene, id) & largeMask) != 0 : abi::sphereRadius(scene, id) > rThr;
-				const int  l     = std::max(0, int(std::floor((s[2 * n + q] - z0) / h)));
-				if (l >= L) reject("resident mode: sphere #" + std::to_string(id) + " lies above LayerRestoringForce's layers");
-				lr.layer[q] = l, lr.large[q] = large;
-				++(large ? lr.nLarge : lr.nSmall)[l];
+				const int l = dynamic_[q] ? lrfC->layerOfBody(ids_[q]) : -1;
+				if (l < 0) continue;
+				lr.layer[q] = l;
+				lr.large[q] = largeMask != 0 ? (abi::groupMask(scene, ids_[q]) & largeMask) != 0 : abi::sphereRadius(scene, ids_[q]) > rThr;
 			}
+			for (int q = 0; q < n; ++q)
+				if (lr.layer[q] >= 0) {
+					if (lr.layer[q] >= L) reject("resident mode: LayerRestoringForce reports layer " + std::to_string(lr.layer[q]) + " of " + std::to_string(L));
+					++(lr.large[q] ? lr.nLarge : lr.nSmall)[lr.layer[q]];
+				}
 			for (int l = 0; l < L; ++l)
 				if (lr.nLarge[l] != py::extract<int>(prof["N_l"][l]) || lr.nSmall[l] != py::extract<int>(prof["N_s"][l]))
-					reject("resident mode could not reproduce LayerRestoringForce's layer membership (layer " + std::to_string(l)
-					       + "); keep GpuContactEngine right after the force engines in O.engines");
+					reject("resident mode could not reproduce LayerRestoringForce's species counts (layer " + std::to_string(l)
+					       + "): its largeMask/radiusThreshold rule must hold for every member");
 			lrfReassigned_ = reassigned;
 			lrf_           = lr;
 		}
@@ -403,18 +407,26 @@ void GpuContactEngine::setFields()
 	gpu::StreamwiseStabilizer st;
 	const bool               haveVps = vpsC != nullptr;
 	if (haveVps) {
-		// tabulated over the bed (and well beyond) from the engine's own profile and gain
+		// tabulated over the bed (and well beyond) from the engine's own velocityAt() and gainAt(), with nodes on
+		// zBottom + j H/8192 so that the kinks of the analytic profiles at zeta = 0 and H fall on nodes (linear
+		// interpolation is then exact for the linear profile and within ~1e-8 U for the others)
 		double zLo = Inf, zHi = -Inf, rMax = 0;
 		for (int q = 0; q < n; ++q)
 			zLo = std::min(zLo, s[2 * n + q]), zHi = std::max(zHi, s[2 * n + q]);
 		for (int id : ids_)
 			rMax = std::max(rMax, abi::sphereRadius(scene, id));
 		zLo -= 20 * rMax, zHi += 20 * rMax;
-		const int nodes = 8193;
-		st.z0 = zLo, st.dz = (zHi - zLo) / (nodes - 1);
+		const double H  = vpsC->H;
+		double       dz = std::isfinite(H) && H > 0 ? H / 8192 : (zHi - zLo) / 8192;
+		while ((zHi - zLo) / dz > 1 << 20)
+			dz *= 2;
+		const double base  = std::isfinite(H) && H > 0 ? vpsC->zBottom : zLo;
+		const long   first = long(std::floor((zLo - base) / dz)), last = long(std::ceil((zHi - base) / dz));
+		st.z0 = base + first * dz, st.dz = dz;
+		const long nodes = last - first + 1;
 		st.u.resize(nodes), st.kv.resize(nodes);
-		for (int i = 0; i < nodes; ++i) {
-			const double z = st.z0 + i * st.dz;
+		for (long i = 0; i < nodes; ++i) {
+			const double z = base + (first + i) * dz;
 			st.u[i] = vpsC->velocityAt(z), st.kv[i] = vpsC->gainAt(z);
 		}
 		st.member.assign(n, 0);
@@ -489,8 +501,9 @@ void GpuContactEngine::writeBack()
 void GpuContactEngine::action()
 {
 	abi::requireVerified(pyName);
-	if (!system_) validate(true);
-	if (!system_ || abi::bodySlots(scene) != bodySlots_) setUp();
+	const bool modeChanged = system_ && (integrate != residentSet_ || substeps != substepsSet_); // e.g. segforce.gpu.make_resident
+	if (!system_ || modeChanged) validate(true);
+	if (!system_ || modeChanged || abi::bodySlots(scene) != bodySlots_) setUp();
 	if (abi::dt(scene) != dtConfigured_) configure();
 	gather();
 	readPlanes();
@@ -611,7 +624,7 @@ void GpuContactEngine::pyRegisterClass(py::object scope)
 	        .attr("en", &GpuContactEngine::en, "Normal restitution in (0, 1]; NaN: from the spheres' ViscElMat.")
 	        .attr("et", &GpuContactEngine::et, "Tangential restitution in (0, 1]; NaN: from the spheres' ViscElMat.")
 	        .attr("frictionAngle", &GpuContactEngine::frictionAngle, "Friction angle [rad], mu = tan(frictionAngle); NaN: from the spheres' ViscElMat.")
-	        .attr("skin", &GpuContactEngine::skin, "Verlet distance of the candidate pair list [m]; NaN: half the smallest radius.")
+	        .attr("skin", &GpuContactEngine::skin, "Verlet distance of the candidate pair list [m]; NaN: the smallest radius.")
 	        .attr("planeZ", &GpuContactEngine::planeZ, "Per plane: height [m] of a fixed plane (planeBodies entry -1).")
 	        .attr("wallFrictionAngle", &GpuContactEngine::wallFrictionAngle, "Friction angle of the planes [rad]; 0: frictionless.")
 	        .attr("wallMassRatio", &GpuContactEngine::wallMassRatio, "Effective mass of a sphere-plane contact over the sphere's mass (1: rigid wall; YADE's ViscEl against a massless body: 0.5).")

@@ -45,7 +45,7 @@ public:
 	double              en                = NaN;    // normal restitution in (0, 1]; NaN: from the ViscElMat
 	double              et                = NaN;    // tangential restitution in (0, 1]; NaN: from the ViscElMat
 	double              frictionAngle     = NaN;    // [rad] >= 0, mu = tan(frictionAngle); NaN: from the ViscElMat
-	double              skin              = NaN;    // Verlet distance [m] > 0; NaN: 0.5 x the smallest radius
+	double              skin              = NaN;    // Verlet distance [m] > 0; NaN: the smallest radius
 	std::vector<int>    planeBodies;                // per plane: body whose z, v_z define it and that gets its reaction (-1: fixed)
 	std::vector<int>    planeSides;                 // per plane: +1 spheres above it (bottom wall), -1 below (top wall)
 	std::vector<double> planeZ;                     // per plane: height [m] of a fixed plane (planeBodies = -1)
@@ -74,6 +74,8 @@ private:
 	std::size_t                         bodySlots_ = 0;
 	gpu::Settings                       settings_;
 	double                              dtConfigured_ = 0;
+	bool                                residentSet_  = false; // the mode and substeps of the last setUp
+	int                                 substepsSet_  = 1;
 	std::vector<gpu::PlaneWall>         planes_;
 	std::vector<gpu::SavedContact>      pending_;   // histories loaded with the scene, for the first build
 	bool                                loaded_ = false;

@@ -65,11 +65,13 @@ class Run:
         self.lid = []         # lid height at each sample (lid flows)
         self.k_next = 0       # index of the next sample on the grid avg_start + k sample
         self.escape_checks = 0
-
+        self.t_start = time.time()  # this session's wall clock, settling included
+        self.settle_wall = 0.0
     # ---- building or resuming ----
     def build(self):
         p = self.p
         self.bed = scene.build(p, log=self.log)
+        self.settle_wall = time.time() - self.t_start
         self.sampler = self._new_sampler()
         self.restart_point("settled")  # t = 0: the first restart point
 
@@ -91,7 +93,8 @@ class Run:
         os.replace(os.path.join(self.out, "checkpoint.tmp.npz"), os.path.join(self.out, "checkpoint.npz"))
         results.write_json(os.path.join(self.out, "checkpoint.json"),
                            {"params": self.p.as_dict(), "bed": self.bed_info(), "time": O.time, "iter": O.iter, "k_next": self.k_next,
-                            "wall_used": self.wall_used + self.wall_now(), "why": why, "segforce": segforce.__version__})
+                            "wall_used": self.wall_used + self.wall_now(), "settle_wall": self.settle_wall, "why": why,
+                            "segforce": segforce.__version__})
         self.log("checkpoint (%s) at t = %.4f s in %s" % (why, O.time, self.out))
 
     @classmethod
@@ -114,13 +117,14 @@ class Run:
         run.sampler.restore(st)
         run.lid = list(st["lid"])
         run.wall_used = ck["wall_used"]
+        run.settle_wall = ck.get("settle_wall", 0.0)
         run.k_next = ck["k_next"]
         log("resumed %s at t = %.4f s (step %d) from %s (%s)" % (p.flow, O.time, O.iter, out, ck["why"]))
         return run
 
     # ---- the loop ----
     def wall_now(self):
-        return time.time() - self.t_start if hasattr(self, "t_start") else 0.0
+        return time.time() - self.t_start
 
     def lid_height(self):
         w = _engine("wallTop")
@@ -172,8 +176,7 @@ class Run:
         sample_time = lambda k: p.avg_start + k * p.sample
         restart_time = lambda m: m * p.restart_interval
         m_next = int(math.floor(O.time / p.restart_interval + 0.5)) + 1  # the run starts or resumes on a restart point
-        self.t_start = time.time()
-        last_progress = last_ckpt = self.t_start
+        loop_start = last_progress = last_ckpt = time.time()
         steps_at_start = O.iter
         chunk = max(20, int(PARTICLE_STEPS_PER_S * p.progress_every / n_particles))
         stop_at = restart_time(math.ceil(p.stop_at / p.restart_interval - 1e-9)) if math.isfinite(p.stop_at) else math.inf
@@ -198,7 +201,7 @@ class Run:
             now = time.time()
             if now - last_progress >= p.progress_every:
                 self.check_health()
-                rate = (O.iter - steps_at_start) / (now - self.t_start)
+                rate = (O.iter - steps_at_start) / (now - loop_start)
                 eta = (p.duration - O.time) / dt / max(rate, 1e-9)
                 self.log("t = %.4f / %.4f s (%4.1f %%)  %6.0f steps/s  %.2f M particle-steps/s  ETA %s"
                          % (O.time, p.duration, 100 * O.time / p.duration, rate, rate * n_particles / 1e6, _hms(eta)))
@@ -237,8 +240,8 @@ class Run:
         summary = {
             "flow": {"id": p.spec.id, "name": p.flow, "title": p.spec.title}, "params": p.as_dict(), "changes": list(p.changes),
             "versions": {"segforce": segforce.__version__, "yade": yade.config.version, "python": sys.version.split()[0]},
-            "seed": p.seed, "particles": n, "steps": steps, "wall_time_s": wall,
-            "particle_steps_per_s": n * steps / wall if wall > 0 else None,
+            "seed": p.seed, "particles": n, "steps": steps, "wall_time_s": wall, "settling_wall_time_s": self.settle_wall,
+            "particle_steps_per_s": n * steps / (wall - self.settle_wall) if wall > self.settle_wall else None,
             "H": self.bed.H, "H_over_d_l": self.bed.H / p.d_l, "cos_theta": cos_theta, "samples": fields["samples"],
             "engines": [e.__class__.__name__ for e in O.engines],
             "lid": self.lid_summary(), "checks": {"health_checks_passed": self.escape_checks},

@@ -110,6 +110,28 @@ class Bodies(unittest.TestCase):
         self.assertGreater(len(c["id1"]), n // 2)
 
 
+class Stress(unittest.TestCase):
+    def test_contact_stress_profile_equals_yades(self):
+        """With the same contacts, segforce.gpu.stress_profile_contact equals YADE's getStressProfile_contact."""
+        from yade import _utils
+        S.build(seed=8)
+        O.engines = S.yade_engines()
+        O.saveTmp("stress")
+        O.step()
+        L = O.cell.size
+        args = (L[0] * L[1] * 2e-3, 30, 2e-3, 0.0)
+        ref = [[[s[i, j] for j in range(3)] for i in range(3)] for s in _utils.getStressProfile_contact(*args)[0]]
+        O.loadTmp("stress")
+        O.engines = S.offload_engines(device="cpu")
+        O.step()
+        got = gpu.stress_profile_contact(*args)
+        import numpy as np
+        ref = np.array(ref)
+        scale = np.abs(ref).max()
+        self.assertGreater(scale, 0)
+        self.assertLess(np.abs(got - ref).max(), 1e-12 * scale)
+
+
 class Planes(unittest.TestCase):
     """Planes of GpuContactEngine and SmoothWall engines give the same forces: one law, stated in gpu/README.md."""
 

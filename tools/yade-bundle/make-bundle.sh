@@ -1,5 +1,5 @@
 #!/bin/sh
-# make-bundle.sh OUT [PART_MiB]: Debian's YADE 2023.02a (yade-double) as a relocatable tree, to run segforce on
+# make-bundle.sh [--lean] OUT [PART_MiB]: Debian's YADE 2023.02a (yade-double) as a relocatable tree, to run segforce on
 # a Linux machine without Debian's packages (glibc >= 2.36 and a C++ runtime with GLIBCXX_3.4.30 required,
 # e.g. Ubuntu 24.04). Run on a Debian bookworm machine with yade installed. Produces
 #   OUT/yade-bundle/            the tree (about 400 MiB): bin/ (python3.11, a patched yade-double launcher),
@@ -7,9 +7,15 @@
 #                               lib/python3/dist-packages/ (the packages YADE imports), lib/deps/ (the shared
 #                               libraries they need, but glibc, libstdc++ and libgcc_s, taken from the host)
 #   OUT/yade-bundle.tar.xz.NN   the tree compressed and cut into parts of PART_MiB (default 36)
+# --lean (for headless runs, yade -n): the reference BLAS/LAPACK instead of OpenBLAS (with a stub for the one
+# OpenBLAS function YADE calls, openblas_set_num_threads), no jedi (IPython's
+# optional completer), and ICU's 30 MiB of locale data replaced by an empty table (Qt and libxml2 link ICU,
+# a headless run never asks it for data): 56 instead of 68 MiB compressed, so that it fits one transfer.
 # Run it with tools/yade-bundle/yade-segforce-bundle (see README.md there).
 set -eu
-OUT=${1:?usage: make-bundle.sh OUT [PART_MiB]}
+LEAN=0
+if [ "${1:-}" = "--lean" ]; then LEAN=1; shift; fi
+OUT=${1:?usage: make-bundle.sh [--lean] OUT [PART_MiB]}
 PART=${2:-36}
 HERE=$(cd "$(dirname "$0")" && pwd)
 YLIB=/usr/lib/x86_64-linux-gnu/yade-double
@@ -53,6 +59,23 @@ for d in /usr/lib/x86_64-linux-gnu/openmpi /etc/openmpi; do
   if [ -d "$d" ]; then mkdir -p "$B/ompi$(dirname "$d")" && cp -a "$d" "$B/ompi$(dirname "$d")/"; fi
 done
 
+if [ $LEAN = 1 ]; then
+  rm -f "$B"/lib/deps/libopenblas* "$B"/lib/deps/libblas.so* "$B"/lib/deps/liblapack.so*
+  cp -L /usr/lib/x86_64-linux-gnu/blas/libblas.so.3 "$B/lib/deps/libblas.so.3"
+  cp -L /usr/lib/x86_64-linux-gnu/lapack/liblapack.so.3 "$B/lib/deps/liblapack.so.3"
+  # boot.so asks for libopenblas.so.0 by name; YADE's PFV and VTK parts call openblas_set_num_threads only
+  printf 'void openblas_set_num_threads(int n) { (void)n; }\nint openblas_get_num_threads(void) { return 1; }\n' >"$OUT/openblasstub.c"
+  gcc -shared -fPIC -Wl,-soname,libopenblas.so.0 -o "$B/lib/deps/libopenblas.so.0" "$OUT/openblasstub.c" -L"$B/lib/deps" -l:libblas.so.3 -l:liblapack.so.3
+  icu=$(ls "$B"/lib/deps/libicudata.so.* 2>/dev/null | head -1)
+  if [ -n "$icu" ]; then
+    soname=$(objdump -p "$icu" | awk '/SONAME/ {print $2}')
+    sym=$(objdump -T "$icu" | awk '/icudt[0-9]*_dat/ {print $NF}')
+    printf 'const unsigned char %s[64] __attribute__((aligned(16))) = {0};\n' "$sym" >"$OUT/icustub.c"
+    rm -f "$B"/lib/deps/libicudata.so*
+    gcc -shared -fPIC -Wl,-soname,"$soname" -o "$B/lib/deps/$soname" "$OUT/icustub.c"
+  fi
+fi
+
 # 4. Python: the stdlib without tests, GUI and packaging tools; whole top-level packages of what was imported
 tar -C /usr/lib -cf - --exclude='__pycache__' --exclude='python3.11/test' --exclude='python3.11/idlelib' --exclude='python3.11/tkinter' \
     --exclude='python3.11/turtledemo' --exclude='python3.11/lib2to3' --exclude='python3.11/ensurepip' --exclude='python3.11/config-3.11-x86_64-linux-gnu' \
@@ -66,7 +89,7 @@ grep '^py /usr/lib/python3/dist-packages/' "$LIST" | cut -c4- | sed 's|/usr/lib/
   done
 done
 # a few modules are imported lazily by IPython's shell set-up: keep their packages whole
-for top in IPython traitlets prompt_toolkit pygments jedi parso pexpect ptyprocess wcwidth decorator backcall pickleshare stack_data executing asttokens pure_eval past future libfuturize libpasteurize six.py mpmath numpy; do
+for top in IPython traitlets prompt_toolkit pygments pexpect ptyprocess wcwidth decorator backcall pickleshare stack_data executing asttokens pure_eval past future libfuturize libpasteurize six.py mpmath numpy; do
   if [ -e "/usr/lib/python3/dist-packages/$top" ] && [ ! -e "$B/lib/python3/dist-packages/$top" ]; then
     tar -C /usr/lib/python3/dist-packages -cf - --exclude='__pycache__' --exclude='tests' "$top" | tar -C "$B/lib/python3/dist-packages" -xf -
   fi
@@ -75,6 +98,8 @@ for info in /usr/lib/python3/dist-packages/*.egg-info /usr/lib/python3/dist-pack
   top=$(basename "$info" | sed 's/[-.].*//')
   if [ -e "$B/lib/python3/dist-packages/$top" ]; then cp -a "$info" "$B/lib/python3/dist-packages/"; fi
 done
+
+if [ $LEAN = 1 ]; then rm -rf "$B/lib/python3/dist-packages/jedi" "$B/lib/python3/dist-packages/parso" "$B"/lib/python3/dist-packages/jedi-* "$B"/lib/python3/dist-packages/parso-*; fi
 
 # 5. the tree, compressed and cut
 du -sh "$B" | sed 's/^/bundle tree: /'
