@@ -370,24 +370,23 @@ void GpuContactEngine::setFields()
 	gpu::LayerRestoring lr;
 	const bool          haveLrf = lrfC != nullptr;
 	if (haveLrf) {
-		// LayerRestoringForce keeps its membership arrays private; its public layerOfBody() (a linear search,
-		// so O(N^2) over all spheres, spread over the threads) gives the layers, its public rule the species.
 		const bool reassigned = py::extract<bool>(lrf.attr("reassigned"));
 		if (!lrfSet_ || reassigned != lrfReassigned_) {
 			py::dict prof = py::extract<py::dict>(lrf.attr("profile")());
 			if (std::isnan(static_cast<double>(py::extract<double>(prof["layer_thickness"]))))
 				reject("LayerRestoringForce has not assigned layers yet: it must come before GpuContactEngine in O.engines");
-			const int    L         = int(py::len(prof["z"]));
-			const int    largeMask = lrfC->largeMask;
-			const double rThr      = lrfC->radiusThreshold;
+			const int L = int(py::len(prof["z"]));
 			lr.k = lrfC->k, lr.nLayers = L;
 			lr.layer.assign(n, -1), lr.large.assign(n, 0), lr.nLarge.assign(L, 0), lr.nSmall.assign(L, 0);
-#pragma omp parallel for schedule(dynamic, 64) num_threads(threads())
-			for (int q = 0; q < n; ++q) {
-				const int l = dynamic_[q] ? lrfC->layerOfBody(ids_[q]) : -1;
-				if (l < 0) continue;
-				lr.layer[q] = l;
-				lr.large[q] = largeMask != 0 ? (abi::groupMask(scene, ids_[q]) & largeMask) != 0 : abi::sphereRadius(scene, ids_[q]) > rThr;
+			std::vector<int> slot(abi::bodySlots(scene), -1); // body id -> index q of ids_
+			for (int q = 0; q < n; ++q)
+				slot[ids_[q]] = q;
+			const auto &mid = lrfC->memberIds(), &mlayer = lrfC->memberLayers(), &mlarge = lrfC->memberLarge();
+			for (std::size_t m = 0; m < mid.size(); ++m) {
+				const int q = mid[m] < int(slot.size()) ? slot[mid[m]] : -1;
+				if (q < 0 || !dynamic_[q]) reject("resident mode: LayerRestoringForce's member #" + std::to_string(mid[m]) + " is not a dynamic sphere of this engine");
+				lr.layer[q] = mlayer[m];
+				lr.large[q] = mlarge[m];
 			}
 			for (int q = 0; q < n; ++q)
 				if (lr.layer[q] >= 0) {
@@ -396,8 +395,7 @@ void GpuContactEngine::setFields()
 				}
 			for (int l = 0; l < L; ++l)
 				if (lr.nLarge[l] != py::extract<int>(prof["N_l"][l]) || lr.nSmall[l] != py::extract<int>(prof["N_s"][l]))
-					reject("resident mode could not reproduce LayerRestoringForce's species counts (layer " + std::to_string(l)
-					       + "): its largeMask/radiusThreshold rule must hold for every member");
+					reject("resident mode could not reproduce LayerRestoringForce's species counts (layer " + std::to_string(l) + ")");
 			lrfReassigned_ = reassigned;
 			lrf_           = lr;
 		}
@@ -446,23 +444,19 @@ void GpuContactEngine::stepResident()
 	writeBack();
 }
 
-// Resident mode: the state after the sub-steps back into YADE. The ABI layer has no setters for State, so
-// this goes through YADE's Python API (about 2 us per sphere): see gpu/README.md.
+// Resident mode: the state after the sub-steps back into YADE's bodies (through the ABI layer's setters).
 void GpuContactEngine::writeBack()
 {
 	const double  t0 = now();
-	Gil           gil;
-	py::object    bodies = omega().attr("bodies");
-	const int     n      = int(ids_.size());
-	const double* s      = system_->hostState();
+	const int     n  = int(ids_.size());
+	const double* s  = system_->hostState();
 	for (int q = 0; q < n; ++q) {
 		const Vector3r x(s[q], s[n + q], s[2 * n + q]);
-		if (!dynamic_[q] && x == abi::pos(scene, ids_[q])) continue; // a still wall sphere
-		py::object st = bodies[ids_[q]].attr("state");
-		st.attr("pos") = x;
-		if (!dynamic_[q]) continue; // prescribed velocity: unchanged
-		st.attr("vel")    = Vector3r(s[3 * n + q], s[4 * n + q], s[5 * n + q]);
-		st.attr("angVel") = Vector3r(s[6 * n + q], s[7 * n + q], s[8 * n + q]);
+		if (!dynamic_[q]) { // a wall sphere: prescribed velocity, only its position moves
+			abi::setPos(scene, ids_[q], x);
+			continue;
+		}
+		abi::setState(scene, ids_[q], x, Vector3r(s[3 * n + q], s[4 * n + q], s[5 * n + q]), Vector3r(s[6 * n + q], s[7 * n + q], s[8 * n + q]));
 	}
 	const double dt = settings_.dt;
 	for (int c : clumps_) { // the walls' clumps follow their members (same sub-steps)
@@ -470,7 +464,7 @@ void GpuContactEngine::writeBack()
 		const Vector3r v = abi::vel(scene, c);
 		for (int k = 0; k < substeps; ++k)
 			x = x + v * dt;
-		bodies[c].attr("state").attr("pos") = x;
+		abi::setPos(scene, c, x);
 	}
 	for (std::size_t k = 0; k < planeBodies.size(); ++k) { // prescribed plane bodies move on
 		const int b = planeBodies[k];
@@ -479,9 +473,10 @@ void GpuContactEngine::writeBack()
 		const Vector3r v = abi::vel(scene, b);
 		for (int i = 0; i < substeps; ++i)
 			x = x + v * dt;
-		bodies[b].attr("state").attr("pos") = x;
+		abi::setPos(scene, b, x);
 	}
-	if (!smoothWalls_.empty()) {
+	if (!smoothWalls_.empty()) { // SmoothWall's lid state lives in its Python-visible attributes
+		Gil      gil;
 		py::list engines = pyEngines();
 		for (std::size_t k = 0; k < smoothWalls_.size(); ++k) {
 			py::object e = engines[smoothWallEngines_[k]];

@@ -41,6 +41,12 @@ public:
 	// Consistency of the attributes; `complete`: also those needed to run (checked at the first step).
 	void validate(bool complete) const;
 
+	// Membership, for engines that emulate this one elsewhere (GpuContactEngine's resident mode): per member
+	// sphere its body id, layer and species (1: large).
+	const std::vector<int>& memberIds() const { return id_; }
+	const std::vector<int>& memberLayers() const { return layer_; }
+	const std::vector<int>& memberLarge() const { return large_; }
+
 	// Per-layer results as a dict of lists (see the Python docstring of profile()).
 	py::dict profile() const;
 	int      layerOfBody(int id) const;

@@ -94,6 +94,7 @@ class Params:
     sample: float = 0.01       # sampling period of the averages [s]
     t_end: float = float("nan")      # end of the run [s]; nan: avg_end
     gpu: bool = False
+    gpu_device: str = "cuda"   # the offload's device: cuda, or cpu (the same algorithm on the CPU: tests, fallback)
     out: str = ""
     checkpoint_every: float = 900.0  # wall-clock seconds between checkpoints
     progress_every: float = 5.0      # wall-clock seconds between progress lines
@@ -218,6 +219,7 @@ def _parser(flow, preset):
     add("sample", "sampling period of the averages [s]", type=float)
     add("t_end", "simulated time of the run [s] (default: avg_end)", type=float)
     p.add_argument("--gpu", action="store_true", help="contacts on the GPU (needs a CUDA build and a device)")
+    add("gpu_device", "device of the --gpu contact offload: cuda, or cpu (its CPU reference)", choices=("cuda", "cpu"))
     add("out", "output directory (default: results/<flow>-<size>-<stamp>)", type=str)
     p.add_argument("--resume", metavar="DIR", default=None, help="continue the run checkpointed in DIR")
     add("checkpoint_every", "wall-clock seconds between checkpoints", type=float)

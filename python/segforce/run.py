@@ -310,7 +310,7 @@ def main(flow, argv=None):
         print("scripts/%s.py: error: %s" % (flow, e), file=sys.stderr)
         sys.exit(EXIT_BAD_PARAMS)
     segforce.require_plugin()
-    if p.gpu:  # refuse before anything is built
+    if p.gpu and p.gpu_device == "cuda":  # refuse before anything is built
         try:
             from segforce import gpu
             ok, why = gpu.available()

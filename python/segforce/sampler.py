@@ -4,7 +4,7 @@ Each sample (every `sample` s of the window, taken by the run driver between YAD
 into the layers [z0 + j h, z0 + (j+1) h) by the volume of each sphere inside each layer (exact sphere-slab
 intersections): streamwise velocity u, solid fraction phi, large-sphere fraction c_l. The pressure p = -sigma_zz
 comes from YADE's getStressProfile (Love-Weber contact stress plus the kinetic stress about the sampled u(z)) plus
-the contacts with our smooth walls, which YADE's function does not know. Shear rate and gradients are finite
+the contacts it does not know: with our smooth walls, and those of the GPU offload (--gpu). Shear rate and gradients are finite
 differences over the layers (central inside, one-sided at the edges, as in the paper), per sample, so that their
 standard deviations come out too. Python is fine here: a sample costs ~1 us per sphere, every ~3000 steps.
 """
@@ -69,6 +69,10 @@ class ProfileSampler:
         szz = np.array([s[2, 2] for s in stress])
         for w in (e for e in O.engines if e.label in self.walls):  # looked up each time: a reload replaces the engines
             szz += np.array(w.stressProfile(area * dz, nz, dz, self.edges[0]))
+        offload = [e for e in O.engines if e.__class__.__name__ == "GpuContactEngine"]
+        if offload:  # its contacts are not in O.interactions, which getStressProfile reads
+            from segforce import gpu
+            szz += gpu.stress_profile_contact(area * dz, nz, dz, self.edges[0], engine=offload[0])[:, 2, 2]
         p = -szz
         p[solid == 0] = np.nan  # an empty layer has no pressure to speak of
         values = dict(u=u, phi=phi, c_l=cl, p=p, gdot=_gradient(u, self.centres), dpdz=_gradient(p, self.centres))

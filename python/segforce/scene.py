@@ -131,10 +131,7 @@ def contact_engines(p):
     """Collider and contact loop of the paper's linear spring-dashpot (YADE's own), or their GPU replacement."""
     if p.gpu:
         from segforce import gpu
-        ok, why = gpu.available()
-        if not ok:
-            raise RuntimeError("--gpu refused: " + why)
-        return gpu.contact_engines(tc=p.tc, en=p.en, mu=p.mu)
+        return gpu.contact_engines(device=p.gpu_device, tc=p.tc, en=p.en, mu=p.mu)
     return [InsertionSortCollider([Bo1_Sphere_Aabb()], label="collider"),
             InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_ViscElMat_ViscElMat_ViscElPhys()], [Law2_ScGeom_ViscElPhys_Basic()], label="contacts")]
 

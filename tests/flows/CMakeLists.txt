@@ -17,3 +17,5 @@ foreach(case "linear-gravity;1" "linear-gravity;2" "exponential;1" "parabolic;1"
 endforeach()
 add_test(NAME flows_batch COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_batch.py)
 set_tests_properties(flows_batch PROPERTIES LABELS "flows" TIMEOUT 1500 ENVIRONMENT "${FLOW_ENV}")
+add_test(NAME flows_offload COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_offload.py)
+set_tests_properties(flows_offload PROPERTIES LABELS "flows;gpu" TIMEOUT 1500 ENVIRONMENT "${FLOW_ENV}")

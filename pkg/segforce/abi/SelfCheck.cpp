@@ -244,6 +244,11 @@ namespace {
 			t.expect("ForceContainer::addForce", 4.25, component(forces.attr("f")(id), 2));
 			addTorque(scene, id, Vector3r(0.5, -1.5, 2.0));
 			t.expect("ForceContainer::addTorque", -1.5, component(forces.attr("t")(id), 1));
+			// and the state the other way: written through the view, read through Python
+			setState(scene, id, Vector3r(0.125, 0.25, -0.5), Vector3r(1, 2, 3), Vector3r(-4, 5, -6));
+			t.expect("State::pos (written)", -0.5, component(state.attr("pos"), 2));
+			t.expect("State::vel (written)", 2.0, component(state.attr("vel"), 1));
+			t.expect("State::angVel (written)", -6.0, component(state.attr("angVel"), 2));
 		}
 		O.attr("reset")(); // leave YADE with a fresh scene, as it was before the check
 		return t.mismatch;

@@ -352,6 +352,16 @@ inline const Vector3r& inertia(const yade::Scene* s, int id) { return s->bodies-
 inline bool isDynamic(const yade::Scene* s, int id) { return s->bodies->body[id]->state->blockedDOFs != yade::StateView::DOF_ALL; }
 inline int  clumpId(const yade::Scene* s, int id) { return s->bodies->body[id]->clumpId; } // -1: stand-alone
 inline int  groupMask(const yade::Scene* s, int id) { return s->bodies->body[id]->groupMask; }
+// Write the state of body id (a body's state is YADE's, shared with its Python object; for engines that
+// integrate the motion themselves, such as GpuContactEngine's resident mode).
+inline void setState(yade::Scene* s, int id, const Vector3r& pos, const Vector3r& vel, const Vector3r& angVel)
+{
+	auto* st   = const_cast<yade::StateView*>(s->bodies->body[id]->state.get());
+	st->pos    = pos;
+	st->vel    = vel;
+	st->angVel = angVel;
+}
+inline void setPos(yade::Scene* s, int id, const Vector3r& pos) { const_cast<yade::StateView*>(s->bodies->body[id]->state.get())->pos = pos; }
 // Radius of body id if it is a sphere, else NaN.
 Real sphereRadius(const yade::Scene* s, int id);
 
