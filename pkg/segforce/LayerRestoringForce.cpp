@@ -116,7 +116,7 @@ void LayerRestoringForce::computeForces()
 		resL_[l]        = -k * dz / nL_[l];
 		resS_[l]        = k * dz / nS_[l];
 	}
-#pragma omp parallel for schedule(static) num_threads(used) if (par)
+	// One thread: YADE's addForce writes bookkeeping shared by all threads, which slows threads adding at once.
 	for (int i = 0; i < n; ++i) {
 		const double f = large_[i] ? resL_[layer_[i]] : resS_[layer_[i]];
 		if (f != 0) abi::addForce(scene, id_[i], Vector3r(0, 0, f));

@@ -42,6 +42,7 @@ void SmoothWall::action()
 	}
 	const int n  = int(spheres_.size());
 	const int nt = threads();
+	f_.assign(n, 0.);
 	const double lnE = std::log(en), knPerMass = (M_PI * M_PI + lnE * lnE) / (tc * tc), cnPerMass = -2 * lnE / tc;
 	double       force = 0, mass = 0; // summed over the contacts: the lid's stiffness and damping are proportional to it
 	int          contacts = 0, escaped = -1;
@@ -55,8 +56,8 @@ void SmoothWall::action()
 			escaped = b.id;
 		}
 		const double f = contactForce(b.mass, b.radius, zi, abi::vel(b)[2]);
+		f_[i]          = f;
 		if (f == 0) continue;
-		abi::addForce(scene, b.id, Vector3r(0, 0, normal * f));
 		force += f;
 		mass += b.mass;
 		++contacts;
@@ -69,6 +70,8 @@ void SmoothWall::action()
 		                         + " is behind the wall at z = " + std::to_string(z) + " m (its centre is at z = " + std::to_string(abi::pos(*b)[2])
 		                         + " m, t = " + std::to_string(abi::time(scene)) + " s): particles leak, the run is invalid");
 	}
+	for (int i = 0; i < n; ++i) // one thread: YADE's addForce writes bookkeeping shared by all threads
+		if (f_[i] != 0) abi::addForce(scene, spheres_[i].id, Vector3r(0, 0, normal * f_[i]));
 	contacts_ = contacts;
 	sumForce_ += force;
 	++steps_;

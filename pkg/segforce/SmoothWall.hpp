@@ -60,6 +60,7 @@ private:
 
 	std::vector<abi::SphereBody> spheres_; // derived, not saved
 	std::size_t                  bodySlots_ = 0;
+	std::vector<double>          f_; // scratch: the contact force on each sphere this step [N]
 
 	double cellArea() const;
 	double lidMass() const { return std::isnan(mass) ? 0.01 * pressure * cellArea() / g0 : mass; }

@@ -83,17 +83,22 @@ void VelocityProfileStabilizer::action()
 		abi::collectSpheres(scene, mask, spheres_);
 		bodySlots_ = abi::bodySlots(scene);
 	}
-	const int  n    = int(spheres_.size());
-	const int    nt      = threads();
-	const bool par  = n > 4000 && nt > 1;
-#pragma omp parallel for schedule(static) num_threads(nt) if (par)
+	const int n = int(spheres_.size());
+	fx_.resize(n);
+#pragma omp parallel for schedule(static) num_threads(threads()) if (n > 4000)
 	for (int i = 0; i < n; ++i) {
 		const abi::SphereBody& b = spheres_[i];
-		if (abi::erased(scene, b)) continue; // since the list was made
-		const double z  = abi::pos(b)[2];
-		const double fx = gainAt(z) * (velocity(table ? nullptr : &u, z) - abi::vel(b)[0]);
-		abi::addForce(scene, b.id, Vector3r(fx, 0, 0));
+		if (abi::erased(scene, b)) { // since the list was made
+			fx_[i] = 0;
+			continue;
+		}
+		const double z = abi::pos(b)[2];
+		fx_[i]         = gainAt(z) * (velocity(table ? nullptr : &u, z) - abi::vel(b)[0]);
 	}
+	// Into YADE's force container from one thread: its addForce writes bookkeeping shared by all threads (one
+	// cache line), so threads adding at once slow each other down (measured: 10 ms/step at 140k spheres, 16 threads).
+	for (int i = 0; i < n; ++i)
+		if (fx_[i] != 0) abi::addForce(scene, spheres_[i].id, Vector3r(fx_[i], 0, 0));
 }
 
 template <class Archive> void VelocityProfileStabilizer::serialize(Archive& ar, unsigned int)

@@ -53,6 +53,7 @@ private:
 	// Participating spheres, rebuilt when bodies are added or removed (derived state, not saved).
 	std::vector<abi::SphereBody> spheres_;
 	std::size_t                  bodySlots_ = 0;
+	std::vector<double>          fx_; // scratch: the force on each sphere this step [N]
 };
 
 } // namespace segforce
