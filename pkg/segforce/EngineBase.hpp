@@ -40,6 +40,14 @@ struct BadAttribute : std::invalid_argument {
 	}
 };
 
+// Re-collect an engine's participating spheres when bodies were added or removed since the last call.
+inline void refreshSpheres(const yade::Scene* scene, int mask, std::vector<abi::SphereBody>& spheres, std::size_t& slots)
+{
+	if (abi::bodySlots(scene) == slots) return;
+	abi::collectSpheres(scene, mask, spheres);
+	slots = abi::bodySlots(scene);
+}
+
 template <class Derived> class EngineBase : public yade::GlobalEngine {
 public:
 	std::string getClassName() const override { return Derived::pyName; }
@@ -120,19 +128,19 @@ public:
 		EngineBase<Derived>::attributeNames().push_back(name);
 		return *this;
 	}
-	// A read-write list of floats.
-	PyEngineClass& attr(const char* name, std::vector<double> Derived::*member, const char* doc)
+	// A read-write list (std::vector of double, int, ...), a Python list on the Python side.
+	template <class T> PyEngineClass& attr(const char* name, std::vector<T> Derived::*member, const char* doc)
 	{
 		auto get = [member](const Derived& e) {
 			py::list l;
-			for (double v : e.*member)
+			for (const T& v : e.*member)
 				l.append(v);
 			return l;
 		};
 		auto set = [member](Derived& e, const py::object& seq) {
-			std::vector<double> v;
+			std::vector<T> v;
 			for (py::ssize_t i = 0, n = py::len(seq); i < n; ++i)
-				v.push_back(py::extract<double>(seq[i]));
+				v.push_back(py::extract<T>(seq[i]));
 			e.*member = v;
 		};
 		cls_.add_property(

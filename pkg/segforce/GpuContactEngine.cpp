@@ -71,26 +71,6 @@ namespace {
 		return law;
 	}
 
-	// A read-write list-of-int attribute (EngineBase has double lists only).
-	template <class E> void intListAttr(typename PyEngineClass<E>::Class& cls, const char* name, std::vector<int> E::*member, const char* doc)
-	{
-		auto get = [member](const E& e) {
-			py::list l;
-			for (int v : e.*member)
-				l.append(v);
-			return l;
-		};
-		auto set = [member](E& e, const py::object& seq) {
-			std::vector<int> v;
-			for (py::ssize_t i = 0, n = py::len(seq); i < n; ++i)
-				v.push_back(py::extract<int>(seq[i]));
-			e.*member = v;
-		};
-		cls.add_property(name, py::make_function(get, py::default_call_policies(), boost::mpl::vector<py::list, const E&>()),
-		                 py::make_function(set, py::default_call_policies(), boost::mpl::vector<void, E&, const py::object&>()), doc);
-		EngineBase<E>::attributeNames().push_back(name);
-	}
-
 } // namespace
 
 void GpuContactEngine::validate(bool complete) const
@@ -625,9 +605,9 @@ void GpuContactEngine::pyRegisterClass(py::object scope)
 	        .attr("wallMassRatio", &GpuContactEngine::wallMassRatio, "Effective mass of a sphere-plane contact over the sphere's mass (1: rigid wall; YADE's ViscEl against a massless body: 0.5).")
 	        .attr("integrate", &GpuContactEngine::integrate, "Resident mode: also move the spheres (NewtonIntegrator damping=0) on the device; see the class doc.")
 	        .attr("substeps", &GpuContactEngine::substeps, "Resident mode: steps of O.dt/substeps per YADE iteration (>= 1).");
-	intListAttr<GpuContactEngine>(c.cls(), "planeBodies", &GpuContactEngine::planeBodies,
+	c.attr("planeBodies", &GpuContactEngine::planeBodies,
 	                              "Per plane: id of the body whose z and velocity define it and that receives its reaction; -1: fixed at planeZ.");
-	intListAttr<GpuContactEngine>(c.cls(), "planeSides", &GpuContactEngine::planeSides, "Per plane: +1 spheres lie above it (bottom wall), -1 below (top wall).");
+	c.attr("planeSides", &GpuContactEngine::planeSides, "Per plane: +1 spheres lie above it (bottom wall), -1 below (top wall).");
 	c.cls().def("contacts", &GpuContactEngine::contactsDict,
 	            "The contacts after the last step, as a dict of lists: id1 < id2, normal (unit, 1 to 2), force (on id2 [N]), normalForce, shearForce "
 	            "(the elastic tangential force kept in the history [N]), branch ([m]), penetration ([m]).")

@@ -36,10 +36,7 @@ void SmoothWall::action()
 {
 	abi::requireVerified(pyName);
 	validate(true);
-	if (abi::bodySlots(scene) != bodySlots_) {
-		abi::collectSpheres(scene, mask, spheres_);
-		bodySlots_ = abi::bodySlots(scene);
-	}
+	refreshSpheres(scene, mask, spheres_, bodySlots_);
 	const int n  = int(spheres_.size());
 	const int nt = threads();
 	f_.assign(n, 0.);

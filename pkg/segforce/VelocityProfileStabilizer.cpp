@@ -79,10 +79,7 @@ void VelocityProfileStabilizer::action()
 	validate(true); // attributes may change between steps (a ramp of U, say): cheap, so every step
 	const bool                   table = isTable();
 	const model::VelocityProfile u     = table ? model::VelocityProfile {} : analytic();
-	if (abi::bodySlots(scene) != bodySlots_) {
-		abi::collectSpheres(scene, mask, spheres_);
-		bodySlots_ = abi::bodySlots(scene);
-	}
+	refreshSpheres(scene, mask, spheres_, bodySlots_);
 	const int n = int(spheres_.size());
 	fx_.resize(n);
 #pragma omp parallel for schedule(static) num_threads(threads()) if (n > 4000)
