@@ -84,7 +84,13 @@ def layer_table(p, H, fields, forces, cos_theta):
         rows["imposed_F_l"] = rows["imposed_F_s"] = np.full(n, np.nan)
     # layers touching a wall (or the free surface) are biased: reported, kept out of interior assertions
     h = z[1] - z[0] if n > 1 else H
-    rows["touches_wall"] = (z - h / 2 <= 1e-12) | (z + h / 2 >= H - 1e-9)
+    top = H
+    if p.spec.top == "free" and np.isfinite(f["phi"]).any():
+        # a free surface rises and roughens as the bed dilates: place it at the bed's dense-equivalent height
+        # (solid volume over the bulk packing fraction) and keep every layer reaching within d_l of it out
+        phi = np.nan_to_num(f["phi"])
+        top = min(H, h * phi.sum() / phi.max()) - p.d_l
+    rows["touches_wall"] = (z - h / 2 <= 1e-12) | (z + h / 2 >= top - 1e-9)
     return rows
 
 

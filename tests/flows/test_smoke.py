@@ -40,7 +40,10 @@ class Smoke(unittest.TestCase):
         cls.tmp = tempfile.TemporaryDirectory()
         cls.rc, cls.log = run_flow(FLOW, cls.tmp.name)
         path = os.path.join(cls.tmp.name, "summary.json")
-        cls.s = json.load(open(path)) if os.path.exists(path) else {}
+        cls.s = {}
+        if os.path.exists(path):
+            with open(path) as fh:
+                cls.s = json.load(fh)
         cls.layers = {k: np.array([np.nan if l[k] is None else l[k] for l in cls.s.get("layers", [])], float)
                       for k in (cls.s["layers"][0] if cls.s.get("layers") else {})}
 
