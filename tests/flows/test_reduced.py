@@ -26,10 +26,14 @@ OUT = os.path.join(os.environ.get("SEGFORCE_REDUCED_OUT", os.path.join(SRC, "res
 class Reduced(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        r = subprocess.run([os.path.join(BUILD, "yade-segforce"), "-n", "-x", os.path.join(SRC, "scripts", FLOW + ".py"), "--size", "reduced",
-                            "--seed", SEED, "--out", OUT], capture_output=True, text=True, timeout=6 * 3600)
+        args = ["--size", "reduced", "--seed", SEED, "--out", OUT]
+        if os.path.exists(os.path.join(OUT, "checkpoint.json")) and not os.path.exists(os.path.join(OUT, "summary.json")):
+            args = ["--resume", OUT]  # an interrupted earlier run of this test: hours of it are not thrown away
+        r = subprocess.run([os.path.join(BUILD, "yade-segforce"), "-n", "-x", os.path.join(SRC, "scripts", FLOW + ".py")] + args,
+                           capture_output=True, text=True, timeout=6 * 3600)
         assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
-        cls.s = json.load(open(os.path.join(OUT, "summary.json")))
+        with open(os.path.join(OUT, "summary.json")) as fh:
+            cls.s = json.load(fh)
         L = [l for l in cls.s["layers"] if not l["touches_wall"]]
         cls.z = np.array([l["z_over_H"] for l in L])
         cls.Fl = np.array([l["F_l"] for l in L])
