@@ -26,7 +26,8 @@ if os.path.exists(cache):
 else:
     from segforce import flows, scene
     p, _ = flows.make_params("linear-gravity", ["--L", "21", "--W", "10", "--H", "25", "--U", str(20 * (25 / 50) ** 1.5)])
-    scene.build(p)
+    print("engine_overhead: building and settling the bed once (about 20 min on 2 cores), cached in " + cache, flush=True)
+    scene.build(p, log=lambda m: print(m, flush=True))
     os.makedirs(os.path.dirname(cache), exist_ok=True)
     O.save(cache)
 stab = [e for e in O.engines if e.label == "stabilizer"][0]
