@@ -18,9 +18,9 @@ import figure  # noqa: E402
 
 TC = 1.5e-4
 BASE = ["--size", "smoke", "--restart-every", "1e9"]
-SETTINGS = [("dt = tc/20", ["--dt", str(TC / 20), "--avg-end", "0.15"]),
-            ("dt = tc/50", ["--dt", str(TC / 50), "--avg-end", "0.15"]),
-            ("dt = tc/100", ["--dt", str(TC / 100), "--avg-end", "0.15"]),
+SETTINGS = [("dt = tc/20", ["--dt", "%.3g" % (TC / 20), "--avg-end", "0.15"]),
+            ("dt = tc/50", ["--dt", "%.3g" % (TC / 50), "--avg-end", "0.15"]),
+            ("dt = tc/100", ["--dt", "%.3g" % (TC / 100), "--avg-end", "0.15"]),
             ("window 0.05 s", ["--avg-end", "0.10"]),
             ("window 0.2 s", ["--avg-end", "0.25"]),
             ("window 0.4 s", ["--avg-end", "0.45"])]
