@@ -28,6 +28,17 @@ class Batch(unittest.TestCase):
                     s = json.load(fh)
                 self.assertEqual((s["params"]["R"], s["seed"], s["params"]["L"]), (R, seed, 4))
 
+    def test_log_pattern_into_a_missing_directory_is_refused(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            table = os.path.join(tmp, "table.txt")
+            with open(table, "w") as f:
+                f.write("description size\nrow smoke\n")
+            r = subprocess.run([os.path.join(BUILD, "yade-segforce-batch"), "--log", os.path.join(tmp, "$.@.log"), table, SCRIPT],
+                               cwd=tmp, capture_output=True, text=True, timeout=60)
+            self.assertEqual(r.returncode, 2, r.stdout + r.stderr)
+            self.assertIn("a directory that does not exist", r.stderr)
+            self.assertFalse(os.path.exists(os.path.join(tmp, "results")))
+
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)
