@@ -1,0 +1,47 @@
+"""Which layers are interior (plain Python, no YADE): a layer touching the bottom, reaching within d_l/2 of the top
+wall, or within d_l of a free surface's dense-equivalent height is kept out of the interior means."""
+import unittest
+
+import numpy as np
+
+from segforce import results
+from segforce.flows import make_params
+
+D = 0.004  # d_l [m]
+
+
+def table(flow, H, phi):
+    """layer_table on a grid of 2.5 d_l layers from z = 0 with the given packing fractions (other fields plausible)."""
+    p, _ = make_params(flow, ["--size", "smoke"])
+    n = len(phi)
+    z = (np.arange(n) + 0.5) * 2.5 * D
+    one = np.ones(n)
+    fields = dict(z=z, samples=10, u=one, u_std=0 * one, gdot=50 * one, gdot_std=0 * one, dgdz=0 * one, p=100 * one,
+                  p_std=0 * one, dpdz=0 * one, c_l=0.5 * one, c_l_std=0 * one, phi=np.asarray(phi, float))
+    forces = dict(F_l=1.2 * one, F_l_std=0.1 * one, F_s=0.8 * one, F_s_std=0.1 * one, N_l=30 * one, N_s=240 * one, n_l=10 * one,
+                  sum_rule_residual=0 * one)
+    return results.layer_table(p, H, fields, forces, 1.0)
+
+
+class Interior(unittest.TestCase):
+    def test_a_layer_ending_just_below_the_top_wall_is_not_interior(self):
+        # the vertical chute's fixed gap settled at 12.57 d_l: layer 10-12.5 d_l ends 0.07 d_l below the wall
+        rows = table("vertical-chute", 12.57 * D, [0.46, 0.60, 0.60, 0.58, 0.48, 0.04])
+        self.assertEqual(list(rows["touches_wall"]), [True, False, False, False, True, True])
+
+    def test_a_full_layer_one_diameter_below_the_lid_is_interior(self):
+        rows = table("linear-gravity", 16.0 * D, [0.5, 0.6, 0.6, 0.6, 0.6, 0.6, 0.3])
+        self.assertEqual(list(rows["touches_wall"]), [True] + [False] * 5 + [True])
+
+    def test_the_layer_holding_a_free_surface_is_not_interior(self):
+        # the inclined chute's bed dilated: the top layer is a third full, the ones below it are dense
+        rows = table("inclined-chute", 12.5 * D, [0.59, 0.60, 0.60, 0.59, 0.36])
+        self.assertEqual(list(rows["touches_wall"]), [True, False, False, False, True])
+        # a surface just above a layer's top edge (within d_l of it) takes that layer out too
+        rows = table("inclined-chute", 12.5 * D, [0.59, 0.60, 0.60, 0.59, 0.05])
+        self.assertEqual(list(rows["touches_wall"]), [True, False, False, True, True])
+        self.assertEqual(results.interior_means(rows)["layers"], 2)
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
