@@ -101,6 +101,15 @@ def force_figure(path, runs, title):
                 ax.plot(r["imposed_F_" + sp], zh, "k--", lw=1)
             ax.errorbar(r["F_" + sp], zh, xerr=r["F_%s_std" % sp], fmt="o", color=colour, mfc="white", capsize=2, ms=4)
             ax.axvline(cos_t, color="grey", ls=":", lw=1)
+            # scale to the DEM points: the model's kinematic term diverges where gdot -> 0 (mid-height of (c), (e), (g))
+            # and would squash them; say so where it leaves the frame
+            dem = np.concatenate([r["F_" + sp] - r["F_%s_std" % sp], r["F_" + sp] + r["F_%s_std" % sp], [cos_t]])
+            dem = dem[np.isfinite(dem)]
+            lo, hi = dem.min(), dem.max()
+            lo, hi = lo - 0.15 * (hi - lo), hi + 0.15 * (hi - lo)
+            ax.set_xlim(lo, hi)
+            if ((m < lo) | (m > hi)).any():
+                ax.text(0.02, 0.02, "model off scale", transform=ax.transAxes, fontsize=7, color=colour)
             ax.set_xlabel(r"$\hat F_%s$" % sp)
         axes[2][j].plot(r["I"], zh, "ko-", mfc="white", ms=4)
         axes[2][j].set_xlabel("I")
