@@ -24,7 +24,8 @@ from segforce.sampler import ProfileSampler
 
 O = scene.O
 EXIT_BAD_PARAMS, EXIT_FAILED, EXIT_INTERRUPTED = 2, 3, 130
-PARTICLE_STEPS_PER_S = 1.2e6  # first cost estimate on this kind of machine (2 cores); refined while running
+# first cost estimate: a developed ~4k-sphere bed on one thread of a 2-core VM (measured 0.5-0.65 M); refined while running
+PARTICLE_STEPS_PER_S_PER_THREAD = 0.6e6
 
 
 class RunFailed(RuntimeError):
@@ -178,7 +179,7 @@ class Run:
         m_next = int(math.floor(O.time / p.restart_interval + 0.5)) + 1  # the run starts or resumes on a restart point
         loop_start = last_progress = last_ckpt = time.time()
         steps_at_start = O.iter
-        chunk = max(20, int(PARTICLE_STEPS_PER_S * p.progress_every / n_particles))
+        chunk = max(20, int(PARTICLE_STEPS_PER_S_PER_THREAD * O.numThreads * p.progress_every / n_particles))
         stop_at = restart_time(math.ceil(p.stop_at / p.restart_interval - 1e-9)) if math.isfinite(p.stop_at) else math.inf
         while O.time < p.duration - 0.5 * dt:
             targets = [p.duration, restart_time(m_next)]
@@ -326,9 +327,9 @@ def main(flow, argv=None):
         run = Run.resume(out, log)
     else:
         n = p.estimate_particles()
-        cost = n * p.duration / p.time_step / PARTICLE_STEPS_PER_S
-        log("flow (%s) %s, %s size: about %d spheres, %.3g s simulated in %d steps of %.3g s; estimated %s on 2 cores"
-            % (p.spec.id, p.spec.title, p.size, n, p.duration, int(p.duration / p.time_step), p.time_step, _hms(cost)))
+        cost = n * p.duration / p.time_step / (PARTICLE_STEPS_PER_S_PER_THREAD * O.numThreads)
+        log("flow (%s) %s, %s size: about %d spheres, %.3g s simulated in %d steps of %.3g s; estimated %s on %d thread(s)"
+            % (p.spec.id, p.spec.title, p.size, n, p.duration, int(p.duration / p.time_step), p.time_step, _hms(cost), O.numThreads))
         for c in p.changes:
             log("  reduced box: " + c)
         run = Run(p, out, log)
