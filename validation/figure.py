@@ -105,8 +105,8 @@ def force_figure(path, runs, title):
             # and would squash them; say so where it leaves the frame
             dem = np.concatenate([r["F_" + sp] - r["F_%s_std" % sp], r["F_" + sp] + r["F_%s_std" % sp], [cos_t]])
             dem = dem[np.isfinite(dem)]
-            lo, hi = dem.min(), dem.max()
-            lo, hi = lo - 0.15 * (hi - lo), hi + 0.15 * (hi - lo)
+            lo, hi = dem.min(), dem.max()  # cos_t keeps dem non-empty
+            lo, hi = lo - 0.15 * (hi - lo) - 0.1, hi + 0.15 * (hi - lo) + 0.1
             ax.set_xlim(lo, hi)
             if ((m < lo) | (m > hi)).any():
                 ax.text(0.02, 0.02, "model off scale", transform=ax.transAxes, fontsize=7, color=colour)

@@ -82,11 +82,11 @@ def layer_table(p, H, fields, forces, cos_theta):
         rows["imposed_F_l"], rows["imposed_F_s"] = np.where(ok, imp.F_l, np.nan), np.where(ok, imp.F_s, np.nan)
     else:
         rows["imposed_F_l"] = rows["imposed_F_s"] = np.full(n, np.nan)
-    # layers touching a wall (or the free surface) are biased: reported, kept out of interior assertions
+    # layers touching a wall or the free surface are biased: reported, kept out of interior assertions. The layer
+    # grid need not end at H: a layer whose top edge comes within d_l/2 of the top wall is biased too
     h = z[1] - z[0] if n > 1 else H
-    # the layer grid need not end at H: a layer whose top edge comes within d_l/2 of the top wall is biased too
     top = H - p.d_l / 2
-    if p.spec.top == "free" and np.isfinite(f["phi"]).any():
+    if p.spec.top == "free" and np.nanmax(f["phi"], initial=0.0) > 0:
         # a free surface rises and roughens as the bed dilates: place it at the bed's dense-equivalent height
         # (solid volume over the bulk packing fraction) and keep every layer reaching within d_l of it out
         phi = np.nan_to_num(f["phi"])

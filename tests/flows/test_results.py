@@ -42,6 +42,11 @@ class Interior(unittest.TestCase):
         self.assertEqual(list(rows["touches_wall"]), [True, False, False, True, True])
         self.assertEqual(results.interior_means(rows)["layers"], 2)
 
+    def test_empty_layers_do_not_break_the_rule(self):
+        # no packing fraction measured at all (no samples yet): the free surface falls back to the settled top
+        rows = table("inclined-chute", 12.5 * D, [np.nan] * 5)
+        self.assertEqual(list(rows["touches_wall"]), [True, False, False, False, True])
+
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)
