@@ -7,7 +7,8 @@ get_filename_component(SEGFORCE_MODEL_REPO ${CMAKE_CURRENT_SOURCE_DIR}/../.. ABS
 add_executable(test_model_cpp test_model_cpp.cpp)
 target_link_libraries(test_model_cpp PRIVATE segforce_model GTest::gtest_main)
 target_compile_options(test_model_cpp PRIVATE -Wall -Wextra)
-gtest_discover_tests(test_model_cpp TEST_PREFIX "model.cpp." PROPERTIES LABELS model)
+# CrossCheck needs the Python results: model.python runs it (SEGFORCE_MODEL_GTEST), so it is not a test of its own
+gtest_discover_tests(test_model_cpp TEST_PREFIX "model.cpp." TEST_FILTER "-CrossCheck.*" PROPERTIES LABELS model)
 
 # The Python tests also hand their results to test_model_cpp to check that C++ and Python agree to the bit.
 add_test(NAME model.python
