@@ -61,7 +61,10 @@ def layer_table(p, H, fields, forces, cos_theta):
     F = {k: np.asarray(forces[k], float)[:n] for k in ("F_l", "F_l_std", "F_s", "F_s_std", "N_l", "N_s", "n_l", "sum_rule_residual")}
     cl = f["c_l"]
     usable = np.isfinite(f["p"]) & np.isfinite(f["gdot"]) & np.isfinite(cl) & (f["p"] >= 0)
+    usable &= np.isfinite(f["dpdz"]) & np.isfinite(f["dgdz"])
+    # the gradients are the sampler's (over the layers' solid centroids), not redone over the nominal centres z
     pred = model.predict_profile(z, np.where(usable, f["p"], 1.0), np.where(usable, f["gdot"], 1.0), np.clip(np.nan_to_num(cl), 0, 1),
+                                 dpdz=np.where(usable, f["dpdz"], 0.0), dgdz=np.where(usable, f["dgdz"], 0.0),
                                  R=p.R, d_l=p.d_l, rho=p.rho, cos_theta=cos_theta, sigma_p=np.nan_to_num(f["p_std"]),
                                  sigma_gdot=np.nan_to_num(f["gdot_std"]), sigma_cl=np.nan_to_num(f["c_l_std"]))
     valid = np.asarray(pred.valid) & usable

@@ -7,21 +7,24 @@ comes from YADE's getStressProfile (Love-Weber contact stress plus the kinetic s
 the contacts it does not know: with our smooth walls, and those of the GPU offload (--gpu). Shear rate and gradients are finite
 differences over the layers (central inside, one-sided at the edges, as in the paper), per sample, so that their
 standard deviations come out too. Python is fine here: a sample costs ~1 us per sphere, every ~3000 steps.
+
+A wall need not fall on a layer edge (a lid rides up and down): the layer it cuts holds spheres only below it.
+Its mean u belongs to its solid's centroid, not to its nominal centre, so every finite difference is taken over
+the layers' solid centroids; and its stress is spread over the height its spheres occupy, not the whole layer.
+Taken at nominal centres, a layer cut at 40 % of its height gave the layer below it a shear rate 24 % low and
+a shear-rate gradient of the wrong sign (flow b, reduced size).
 """
 import numpy as np
-from yade import _utils
-from yade.wrapper import *  # noqa: F401,F403
 
 from segforce import model
 
-O = Omega()
 FIELDS = ("u", "phi", "c_l", "p", "gdot", "dgdz", "dpdz")
 
 
 def _gradient(f, z):
     """The paper's finite differences over the layers that hold spheres (a free surface leaves empty ones: NaN)."""
     out = np.full_like(f, np.nan)
-    ok = np.isfinite(f)
+    ok = np.isfinite(f) & np.isfinite(z)
     if ok.sum() >= 2:
         out[ok] = model.gradient(f[ok], z[ok])
     return out
@@ -33,6 +36,35 @@ def slab_volumes(z, r, edges):
     hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
     cap = lambda x: np.pi * (r[:, None] ** 2 * x - x ** 3 / 3)  # integral of pi (r^2 - x^2) dx
     return cap(hi) - cap(lo)
+
+
+def slab_moments(z, r, edges):
+    """First moment in z of each sphere's volume inside each slab [m^4], same shape as slab_volumes."""
+    lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
+    hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
+    m = lambda x: np.pi * (r[:, None] ** 2 * x ** 2 / 2 - x ** 4 / 4)  # integral of x pi (r^2 - x^2) dx
+    return z[:, None] * slab_volumes(z, r, edges) + m(hi) - m(lo)
+
+
+def layer_geometry(z, r, edges):
+    """Per slab: the spheres' volume inside it [m^3], its solid centroid [m] (NaN if empty) and the height its
+    spheres occupy [m]: from the lowest sphere bottom to the highest sphere top, clipped to the slab (0 if empty)."""
+    vol = slab_volumes(z, r, edges)
+    solid = vol.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centroid = slab_moments(z, r, edges).sum(axis=0) / solid
+    inside = vol > 0
+    lo, hi = edges[:-1], edges[1:]
+    top = np.where(inside, (z + r)[:, None], -np.inf).max(axis=0, initial=-np.inf)
+    bottom = np.where(inside, (z - r)[:, None], np.inf).min(axis=0, initial=np.inf)
+    occupied = np.where(inside.any(axis=0), np.minimum(top, hi) - np.maximum(bottom, lo), 0.0)
+    return vol, centroid, occupied
+
+
+def layer_gradients(u, p, zc):
+    """gdot = du/dz, dgdz, dpdz by the paper's finite differences, taken over the layers' solid centroids zc."""
+    gdot = _gradient(u, zc)
+    return dict(gdot=gdot, dgdz=_gradient(gdot, zc), dpdz=_gradient(p, zc))
 
 
 class ProfileSampler:
@@ -50,13 +82,16 @@ class ProfileSampler:
         return 0.5 * (self.edges[1:] + self.edges[:-1])
 
     def sample(self):
+        from yade import _utils
+        from yade.wrapper import Omega
+        O = Omega()
         bodies = [O.bodies[i] for i in self.ids]
         z = np.array([b.state.pos[2] for b in bodies])
         v = np.array([tuple(b.state.vel) for b in bodies])
         r = np.array([b.shape.radius for b in bodies])
         dz = self.edges[1] - self.edges[0]
         area = O.cell.hSize[0, 0] * O.cell.hSize[1, 1]
-        vol = slab_volumes(z, r, self.edges)
+        vol, zc, occupied = layer_geometry(z, r, self.edges)
         solid = vol.sum(axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
             mean_v = (vol.T @ v) / solid[:, None]
@@ -73,10 +108,10 @@ class ProfileSampler:
         if offload:  # its contacts are not in O.interactions, which getStressProfile reads
             from segforce import gpu
             szz += gpu.stress_profile_contact(area * dz, nz, dz, self.edges[0], engine=offload[0])[:, 2, 2]
-        p = -szz
+        with np.errstate(invalid="ignore", divide="ignore"):
+            p = -szz * dz / occupied  # the stress of a wall-cut layer lies in the part its spheres occupy
         p[solid == 0] = np.nan  # an empty layer has no pressure to speak of
-        values = dict(u=u, phi=phi, c_l=cl, p=p, gdot=_gradient(u, self.centres), dpdz=_gradient(p, self.centres))
-        values["dgdz"] = _gradient(values["gdot"], self.centres)
+        values = dict(u=u, phi=phi, c_l=cl, p=p, **layer_gradients(u, p, zc))
         for f in FIELDS:
             self.sums[f] += values[f]
             self.sq[f] += values[f] ** 2

@@ -3,6 +3,8 @@
 set(FLOW_ENV "SEGFORCE_BUILD_DIR=${CMAKE_BINARY_DIR};SEGFORCE_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONPATH=${SEGFORCE_PYTHONPATH}")
 add_test(NAME flows_results COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_results.py)
 set_tests_properties(flows_results PROPERTIES LABELS "flows" TIMEOUT 120 ENVIRONMENT "${FLOW_ENV}")
+add_test(NAME flows_sampler COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_sampler.py)
+set_tests_properties(flows_sampler PROPERTIES LABELS "flows" TIMEOUT 120 ENVIRONMENT "${FLOW_ENV}")
 add_test(NAME flows_params COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/test_params.py)
 set_tests_properties(flows_params PROPERTIES LABELS "flows" TIMEOUT 300 ENVIRONMENT "${FLOW_ENV}")
 foreach(flow linear-gravity exponential parabolic exponential-gravity wall-driven wall-driven-gravity vertical-chute inclined-chute)

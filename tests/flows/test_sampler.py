@@ -1,0 +1,72 @@
+"""The sampler's layer geometry (plain Python, no YADE): exact sphere-slab volumes and moments, solid centroids,
+occupied heights, and finite differences that stay right next to a wall that cuts the layer grid."""
+import unittest
+
+import numpy as np
+
+from segforce.sampler import layer_geometry, layer_gradients, slab_moments, slab_volumes
+
+D = 0.004  # d_l [m]
+
+
+def bed(n=20000, gap=16.0 * D, d=D / 2, seed=3):
+    """Sphere centres uniform in z between a floor at 0 and a wall at `gap` (touching neither), radii +-10 %."""
+    rng = np.random.default_rng(seed)
+    r = d / 2 * rng.uniform(0.9, 1.1, n)
+    return rng.uniform(r, gap - r), r
+
+
+class Geometry(unittest.TestCase):
+    def test_volumes_and_moments_add_up_to_each_sphere(self):
+        z, r = bed(n=500)
+        edges = 2.5 * D * np.arange(8)  # 0 .. 17.5 d_l covers every sphere
+        np.testing.assert_allclose(slab_volumes(z, r, edges).sum(axis=1), 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+        np.testing.assert_allclose(slab_moments(z, r, edges).sum(axis=1), z * 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+
+    def test_a_half_sphere_has_its_centroid_three_eighths_of_the_radius_off_the_cut(self):
+        vol, zc, occ = layer_geometry(np.array([0.0]), np.array([1.0]), np.array([-1.0, 0.0, 1.0]))
+        np.testing.assert_allclose(zc, [-3 / 8, 3 / 8], rtol=1e-12)
+        np.testing.assert_allclose(occ, [1.0, 1.0])
+
+    def test_a_wall_cut_layer_is_occupied_only_below_the_wall_and_an_empty_one_not_at_all(self):
+        z, r = bed()
+        edges = 2.5 * D * np.arange(9)  # 0 .. 20 d_l over a 16 d_l gap: layer 6 is cut, layer 7 is empty
+        vol, zc, occ = layer_geometry(z, r, edges)
+        np.testing.assert_allclose(occ[1:6], 2.5 * D, rtol=1e-9)
+        self.assertAlmostEqual(occ[0] / D, 2.5, delta=0.01)  # the lowest sphere need not touch the floor
+        self.assertAlmostEqual(occ[6] / D, 1.0, delta=0.01)
+        self.assertEqual(occ[7], 0.0)
+        self.assertTrue(np.isnan(zc[7]))
+        self.assertTrue(15 * D < zc[6] < 15.5 * D)  # below the layer's nominal centre at 16.25 d_l
+
+    def test_shear_rate_next_to_a_cut_layer_follows_the_flow(self):
+        # flow (b)'s situation: a convex u(z) whose shear rate grows upwards; the layer grid ends past the wall
+        gap = 16.0 * D
+        z, r = bed(gap=gap)
+        edges = 2.5 * D * np.arange(8)
+        lam = gap / 3
+        u = np.expm1(z / lam)  # du/dz = exp(z/lam)/lam, d2u/dz2 = exp(z/lam)/lam^2
+        vol, zc, occ = layer_geometry(z, r, edges)
+        mean_u = (vol.T @ u) / vol.sum(axis=0)
+        p = np.linspace(900.0, 400.0, 7)  # any finite profile: dpdz is checked for shape only
+        g = layer_gradients(mean_u, p, zc)
+        centre = 13.75 * D  # the layer below the cut one
+        self.assertAlmostEqual(g["gdot"][5] / (np.exp(centre / lam) / lam), 1.0, delta=0.05)
+        self.assertGreater(g["dgdz"][5], 0.0)
+        self.assertGreater(g["dgdz"][4], 0.0)
+        # over the nominal centres the same data give a shear rate far too low there: the test sees the difference
+        nominal = layer_gradients(mean_u, p, 0.5 * (edges[1:] + edges[:-1]))
+        self.assertLess(nominal["gdot"][5] / (np.exp(centre / lam) / lam), 0.9)
+        self.assertTrue(np.all(np.isfinite(g["dpdz"])))
+
+    def test_empty_layers_are_skipped_by_the_differences(self):
+        u = np.array([0.0, 1.0, 2.0, np.nan])
+        zc = np.array([0.5, 1.5, 2.5, np.nan])
+        g = layer_gradients(u, np.array([3.0, 2.0, 1.0, np.nan]), zc)
+        np.testing.assert_allclose(g["gdot"][:3], 1.0)
+        np.testing.assert_allclose(g["dpdz"][:3], -1.0)
+        self.assertTrue(np.isnan(g["gdot"][3]))
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
