@@ -85,7 +85,7 @@ def write_csv(path, c, F_l, F_s, F_l0, F_s0, dem):
 
 
 def plot(path_stem, R, gdot, c, F_l, F_s, F_l0, F_s0, dem):
-    fig, ax = plt.subplots(figsize=(4.6, 3.6))
+    fig, ax = plt.subplots(figsize=(6.6, 3.6))
     ax.axhline(1.0, color="0.5", ls=":", lw=1)
     ax.plot(c, F_l, color=COLORS["l"], label=r"large, tanh model")
     ax.plot(c, F_s, color=COLORS["s"], label=r"small, tanh model")
@@ -102,8 +102,8 @@ def plot(path_stem, R, gdot, c, F_l, F_s, F_l0, F_s0, dem):
     ax.set_xlabel(r"$c_i$")
     ax.set_ylabel(r"$\hat F^g_i = F^g_i / m_i g_0$")
     ax.set_title(rf"$R = {R:g}$, uniform shear $\dot\gamma = {gdot:g}\,\mathrm{{s^{{-1}}}}$", fontsize=10)
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(0.02, 0.56), framealpha=0.9, edgecolor="none",
-              markerscale=0.8)
+    # outside the axes: inside, it covered the DEM points at low c_i
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False, markerscale=0.8)
     fig.tight_layout()
     for ext in ("png", "pdf"):
         fig.savefig(f"{path_stem}.{ext}", dpi=200)

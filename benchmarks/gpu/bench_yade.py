@@ -84,7 +84,9 @@ def reset_engine_times():
         e.execTime, e.execCount = 0, 0
 
 
+t0 = time.time()
 n, lrf, vps = build(args.bed, args.U)
+print("scene built in %.1f s" % (time.time() - t0), flush=True)
 threads = int(os.environ.get("OMP_NUM_THREADS", "0")) or None
 result = {"bed": os.path.basename(args.bed), "spheres": n, "cores": os.cpu_count(), "modes": {}}
 try:
@@ -118,7 +120,10 @@ for mode in args.modes.split(","):
                      InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_ViscElMat_ViscElMat_ViscElPhys()], [Law2_ScGeom_ViscElPhys_Basic()], label="loop"),
                      lrf, vps, NewtonIntegrator(damping=0, gravity=gravity, label="newton")]
         O.dt = DT
-        O.run(10, True)  # warm-up: the first collider run sorts everything
+        t0 = time.time()
+        O.run(1, True)  # the first collider run sorts everything and creates every interaction (one thread)
+        print("plain: first step %.1f s" % (time.time() - t0), flush=True)
+        O.run(9, True)
         steps = args.plain_steps
     else:
         raise SystemExit("unknown mode " + mode)

@@ -17,13 +17,15 @@ class Batch(unittest.TestCase):
                 f.write("description size L W H avg_start avg_end sample seed R\n")
                 f.write("seed1 smoke 4 3 8 0.01 0.02 0.005 1 2\n")
                 f.write("ratio3 smoke 4 3 8 0.01 0.02 0.005 2 3\n")
-            # log per row by its description (@); '$' would put the script's absolute path inside tmp, a directory
-            # that does not exist, and yade-batch then waits forever for a job that never started
-            r = subprocess.run([os.path.join(BUILD, "yade-segforce-batch"), "-j", "2", "--log", os.path.join(tmp, "@.log"), table, SCRIPT],
+            # no --log: the launcher logs each row by its description beside the runs (results/batch/@.log), not
+            # beside the script as yade-batch would
+            r = subprocess.run([os.path.join(BUILD, "yade-segforce-batch"), "-j", "2", table, SCRIPT],
                                cwd=tmp, capture_output=True,
                                text=True, timeout=900)
             self.assertEqual(r.returncode, 0, (r.stdout + r.stderr)[-3000:])
             for name, R, seed in (("seed1", 2, 1), ("ratio3", 3, 2)):
+                with open(os.path.join(tmp, "results", "batch", name + ".log")) as fh:
+                    self.assertIn("results in", fh.read())
                 with open(os.path.join(tmp, "results", "batch", name, "summary.json")) as fh:
                     s = json.load(fh)
                 self.assertEqual((s["params"]["R"], s["seed"], s["params"]["L"]), (R, seed, 4))
