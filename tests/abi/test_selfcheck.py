@@ -14,8 +14,10 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 LAUNCHER = os.path.join(BUILD, "yade-segforce")
 
 
-def yade(prefix, script, *args):
+def yade(prefix, script, *args, pythonpath=None):
     env = dict(os.environ, SEGFORCE_YADE_PREFIX=prefix)
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
     r = subprocess.run([LAUNCHER, "-n", "-x", os.path.join(HERE, script)] + list(args), env=env,
                        capture_output=True, text=True, timeout=300)
     return r.returncode, r.stdout + r.stderr
@@ -56,6 +58,13 @@ class SelfCheck(unittest.TestCase):
         self.assertEqual(line(out, "REGISTERED"), "", out)
         self.assertRegex(out, r"self-check failed \[vtable LayerRestoringForce\]: slot 12 of LayerRestoringForce is "
                               r"segforce::LayerRestoringForce::action\(\), YADE's GlobalEngine has yade::Engine::isActivated\(\) there")
+
+    def test_a_yade_with_another_real_type_is_refused(self):
+        # fake-real/sitecustomize.py makes yade.config report a 128-bit Real (Debian ships only yade-double)
+        rc, out = yade(os.path.join(BUILD, "yade-prefix"), "probe.py", self.saved, pythonpath=os.path.join(HERE, "fake-real"))
+        self.assertEqual(line(out, "REGISTERED"), "", out)
+        self.assertIn("YADE's Real has 128 bits (float128); segforce supports only yade-double (64-bit Real)", line(out, "REPORT") or "", out)
+        self.assertRegex(line(out, "REFUSED") or "", r"refuses to run: segforce ABI self-check failed")
 
     def test_shifted_field_does_not_compile_with_the_pins_on(self):
         r = subprocess.run(["cmake", "--build", BUILD, "--target", "segforce_pins_reject_shift_field"], capture_output=True, text=True)
