@@ -123,7 +123,7 @@ for mode in args.modes.split(","):
         t0 = time.time()
         O.run(1, True)  # the first collider run sorts everything and creates every interaction (one thread)
         print("plain: first step %.1f s" % (time.time() - t0), flush=True)
-        O.run(9, True)
+        O.run(2, True)  # the collider then runs at its own pace in the timed steps
         steps = args.plain_steps
     else:
         raise SystemExit("unknown mode " + mode)
