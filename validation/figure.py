@@ -86,10 +86,12 @@ def save(fig, path):
     fig.savefig(path + ".pdf")
 
 
-def force_figure(path, runs, title):
-    """F_l, F_s, I columns per run (as the paper's figures 3, 4, 6, 8)."""
+def force_figure(path, runs, title, with_cl=False):
+    """F_l, F_s, I rows per run (as the paper's figures 3, 4, 6, 8); with_cl adds the measured c_l (figure 6, whose
+    runs differ in their concentration profiles)."""
     plt = _plt()
-    fig, axes = plt.subplots(3, len(runs), figsize=(3.2 * len(runs), 8.5), squeeze=False)
+    rows = 4 if with_cl else 3
+    fig, axes = plt.subplots(rows, len(runs), figsize=(3.2 * len(runs), 2.85 * rows), squeeze=False)
     for j, (label, (s, r)) in enumerate(runs):
         zh, cos_t = r["z_over_H"], s["cos_theta"]
         for i, (sp, colour) in enumerate((("l", "tab:blue"), ("s", "tab:red"))):
@@ -113,8 +115,12 @@ def force_figure(path, runs, title):
             ax.set_xlabel(r"$\hat F_%s$" % sp)
         axes[2][j].plot(r["I"], zh, "ko-", mfc="white", ms=4)
         axes[2][j].set_xlabel("I")
+        if with_cl:
+            axes[3][j].errorbar(r["c_l"], zh, xerr=r["c_l_std"], fmt="o-", color="tab:purple", mfc="white", capsize=2, ms=4)
+            axes[3][j].set_xlim(0, 1)
+            axes[3][j].set_xlabel(r"$c_l$")
         axes[0][j].set_title(label, fontsize=9)
-    for i in range(3):
+    for i in range(rows):
         axes[i][0].set_ylabel("z/H")
     fig.suptitle(title, fontsize=10)
     save(fig, path)
@@ -195,7 +201,7 @@ def make(fig, size, jobs, build, root, seed):
     elif fig in ("fig2", "fig7"):
         field_figure(os.path.join(out, fig), runs, title)
     else:
-        force_figure(os.path.join(out, fig), runs, title)
+        force_figure(os.path.join(out, fig), runs, title, with_cl=(fig == "fig6"))
     for d, (label, (s, r)) in zip(dirs, runs):  # the data behind the figure, run by run
         res.write_csv(os.path.join(out, os.path.basename(d) + ".csv"), r)
     metrics = {"figure": fig, "size": size, "runs": [metrics_of(label, s, r) for label, (s, r) in runs]}
