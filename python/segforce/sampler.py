@@ -30,29 +30,24 @@ def _gradient(f, z):
     return out
 
 
-def slab_volumes(z, r, edges):
-    """Volume of each sphere (centres z, radii r) inside each slab between consecutive edges: (n_spheres, n_slabs)."""
+def slab_integrals(z, r, edges):
+    """Volume [m^3] and first moment in z [m^4] of each sphere (centres z, radii r) inside each slab between
+    consecutive edges, both (n_spheres, n_slabs): exact integrals of the sphere's cross-section pi (r^2 - x^2)."""
     lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
     hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
-    cap = lambda x: np.pi * (r[:, None] ** 2 * x - x ** 3 / 3)  # integral of pi (r^2 - x^2) dx
-    return cap(hi) - cap(lo)
-
-
-def slab_moments(z, r, edges):
-    """First moment in z of each sphere's volume inside each slab [m^4], same shape as slab_volumes."""
-    lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
-    hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
-    m = lambda x: np.pi * (r[:, None] ** 2 * x ** 2 / 2 - x ** 4 / 4)  # integral of x pi (r^2 - x^2) dx
-    return z[:, None] * slab_volumes(z, r, edges) + m(hi) - m(lo)
+    r2 = r[:, None] ** 2
+    vol = np.pi * ((r2 * hi - hi ** 3 / 3) - (r2 * lo - lo ** 3 / 3))
+    moment = z[:, None] * vol + np.pi * ((r2 * hi ** 2 / 2 - hi ** 4 / 4) - (r2 * lo ** 2 / 2 - lo ** 4 / 4))
+    return vol, moment
 
 
 def layer_geometry(z, r, edges):
     """Per slab: the spheres' volume inside it [m^3], its solid centroid [m] (NaN if empty) and the height its
     spheres occupy [m]: from the lowest sphere bottom to the highest sphere top, clipped to the slab (0 if empty)."""
-    vol = slab_volumes(z, r, edges)
+    vol, moment = slab_integrals(z, r, edges)
     solid = vol.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        centroid = slab_moments(z, r, edges).sum(axis=0) / solid
+        centroid = moment.sum(axis=0) / solid
     inside = vol > 0
     lo, hi = edges[:-1], edges[1:]
     top = np.where(inside, (z + r)[:, None], -np.inf).max(axis=0, initial=-np.inf)

@@ -4,7 +4,7 @@ import unittest
 
 import numpy as np
 
-from segforce.sampler import layer_geometry, layer_gradients, slab_moments, slab_volumes
+from segforce.sampler import layer_geometry, layer_gradients, slab_integrals
 
 D = 0.004  # d_l [m]
 
@@ -20,8 +20,9 @@ class Geometry(unittest.TestCase):
     def test_volumes_and_moments_add_up_to_each_sphere(self):
         z, r = bed(n=500)
         edges = 2.5 * D * np.arange(8)  # 0 .. 17.5 d_l covers every sphere
-        np.testing.assert_allclose(slab_volumes(z, r, edges).sum(axis=1), 4 / 3 * np.pi * r ** 3, rtol=1e-12)
-        np.testing.assert_allclose(slab_moments(z, r, edges).sum(axis=1), z * 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+        vol, moment = slab_integrals(z, r, edges)
+        np.testing.assert_allclose(vol.sum(axis=1), 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+        np.testing.assert_allclose(moment.sum(axis=1), z * 4 / 3 * np.pi * r ** 3, rtol=1e-12)
 
     def test_a_half_sphere_has_its_centroid_three_eighths_of_the_radius_off_the_cut(self):
         vol, zc, occ = layer_geometry(np.array([0.0]), np.array([1.0]), np.array([-1.0, 0.0, 1.0]))
