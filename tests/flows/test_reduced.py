@@ -19,6 +19,8 @@ import unittest
 
 import numpy as np
 
+from segforce import model
+
 BUILD = os.environ["SEGFORCE_BUILD_DIR"]
 SRC = os.environ["SEGFORCE_SOURCE_DIR"]
 FLOW = sys.argv.pop(1) if len(sys.argv) > 1 else "linear-gravity"
@@ -67,9 +69,11 @@ class Reduced(unittest.TestCase):
             self.assertLess(abs(inner["F_l"] - inner["imposed_F_l"]), 0.3, inner)
             self.assertLess(abs(inner["F_s"] - inner["imposed_F_s"]), 0.3, inner)
         if FLOW == "exponential":  # depth-independent where the kinematics are: those layers within 0.3 of their mean
-            k_over_H = -np.log(self.s["params"]["exp_u0"]) / self.s["H"]
-            premise = np.abs(self.kinematic / k_over_H - 1) < 0.2
-            self.assertGreaterEqual(premise.sum(), 3, (self.kinematic / k_over_H, self.z))
+            H, par = self.s["H"], self.s["params"]
+            imposed = model.exponential_profile(self.z * H, par["U"], H, u0_over_U=par["exp_u0"])  # what the stabilizer imposes
+            ratio = self.kinematic / (imposed.dgdz / imposed.gdot)
+            premise = np.abs(ratio - 1) < 0.2
+            self.assertGreaterEqual(premise.sum(), 3, (ratio, self.z))
             Fl = self.Fl[premise]
             self.assertLess(np.abs(Fl - Fl.mean()).max(), 0.3, (self.z[premise], Fl))
         sr = [l["sum_rule_residual"] for l in self.s["layers"] if l["sum_rule_residual"] is not None]
