@@ -120,10 +120,14 @@ for mode in args.modes.split(","):
                      InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_ViscElMat_ViscElMat_ViscElPhys()], [Law2_ScGeom_ViscElPhys_Basic()], label="loop"),
                      lrf, vps, NewtonIntegrator(damping=0, gravity=gravity, label="newton")]
         O.dt = DT
+        reset_engine_times()
         t0 = time.time()
         O.run(1, True)  # the first collider run sorts everything and creates every interaction (one thread)
-        print("plain: first step %.1f s" % (time.time() - t0), flush=True)
-        O.run(2, True)  # the collider then runs at its own pace in the timed steps
+        print("plain: first step %.1f s (%s)" % (time.time() - t0, ", ".join("%s %.1f s" % (k, v) for k, v in engine_times(1).items() if v > 0.05)), flush=True)
+        for k in range(2):  # the collider then runs at its own pace in the timed steps
+            t0 = time.time()
+            O.run(1, True)
+            print("plain: warm-up step %d %.1f s" % (k + 1, time.time() - t0), flush=True)
         steps = args.plain_steps
     else:
         raise SystemExit("unknown mode " + mode)
@@ -131,7 +135,12 @@ for mode in args.modes.split(","):
     if mode != "plain":
         eng.resetTimings()
     t0 = time.time()
-    O.run(steps, True)
+    if mode == "plain":  # in pieces, reported as they end: its steps are long and uneven (collider runs)
+        for done in range(0, steps, 5):
+            O.run(min(5, steps - done), True)
+            print("plain: %d steps in %.1f s" % (min(done + 5, steps), time.time() - t0), flush=True)
+    else:
+        O.run(steps, True)
     wall = time.time() - t0
     physical = steps * (args.substeps if mode == "resident" else 1)
     r = {"steps": physical, "iterations": steps, "wall_s": wall, "s_per_step": wall / physical, "particle_steps_per_s": n * physical / wall,
@@ -143,8 +152,10 @@ for mode in args.modes.split(","):
         r["device_MiB"] = t.get("deviceBytes", 0) / 1048576.0
         r["contacts"] = len(eng.contacts()["id1"])
     else:
-        r["contacts"] = sum(1 for i in O.interactions if i.isReal)
+        r["contacts"] = O.interactions.countReal()
     result["modes"][mode] = r
+    with open(args.out, "w") as f:  # after every mode: a call cut short by its time limit keeps what it measured
+        json.dump(result, f, indent=1)
     print("%-9s %7d spheres: %.3g s/step, %.3g M particle-steps/s (%d steps)%s" % (
         mode, n, r["s_per_step"], r["particle_steps_per_s"] / 1e6, physical, "" if mode == "plain" else " on " + r["backend"]), flush=True)
     for k, v in sorted(r["engines_s_per_step"].items(), key=lambda kv: -kv[1]):
@@ -159,6 +170,3 @@ for mode in args.modes.split(","):
         for e in O.engines:
             if e.__class__.__name__ == "NewtonIntegrator":
                 e.dead = False
-
-with open(args.out, "w") as f:
-    json.dump(result, f, indent=1)

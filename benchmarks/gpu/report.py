@@ -32,8 +32,8 @@ for d in args.dirs:
             row["skin"] = os.path.basename(p)[len("kernels_skin_"):-4]
             skins.append(row)
     for p in glob.glob(os.path.join(d, "yade_*.json")):
-        r = json.load(open(p))
-        yade[r["spheres"]] = r
+        r = json.load(open(p))  # a size's modes may come from several calls (a later directory's win)
+        yade.setdefault(r["spheres"], r)["modes"].update(r["modes"])
     p = os.path.join(d, "gpu.txt")
     if os.path.exists(p):
         gpu = open(p).read().strip()
@@ -94,7 +94,7 @@ if args.png:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     if kernels:
         ns = sorted(kernels)
         ax.plot(ns, [float(kernels[n]["resident_Mps"]) for n in ns], "o-", label="kernels alone, resident")
@@ -106,11 +106,11 @@ if args.png:
                     label={"resident": "in YADE, resident", "offload": "in YADE, contacts only", "plain": "plain YADE, all cores"}[m])
     need = 140000 * PROTOCOL_STEPS / 3600 / 1e6
     ax.axhline(need, color="grey", lw=0.8, ls=":")
-    ax.text(21000, need * 1.1, "R = 3 protocol at 140k in 1 h", color="grey", fontsize=8)
+    ax.text(21000, need * 0.75, "needed for the R = 3 protocol at 140k in 1 h", color="grey", fontsize=8)
     ax.set_xscale("log"), ax.set_yscale("log")
     ax.set_xlabel("spheres"), ax.set_ylabel("million particle-steps per second")
     ax.set_title(gpu.splitlines()[1].split(",")[0] if gpu.count("\n") else "GPU", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # outside: the lines span the axes
     ax.grid(True, which="both", lw=0.3)
     fig.tight_layout()
     fig.savefig(args.png, dpi=130)

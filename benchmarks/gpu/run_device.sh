@@ -62,7 +62,7 @@ for n in $(echo "${YADE_SIZES:-$SIZES}" | tr , ' '); do # YADE_SIZES: other size
   [ -f "$bed" ] || continue
   steps=200; plain=40; limit=150
   [ "$n" -ge 140000 ] && steps=100 && plain=15 && limit=200
-  limit=${YADE_LIMIT:-$limit} # YADE_MODES, YADE_LIMIT: e.g. plain YADE alone, with the time its set-up needs at 250k
+  limit=${YADE_LIMIT:-$limit} plain=${YADE_PLAIN_STEPS:-$plain} # YADE_MODES, YADE_LIMIT, YADE_PLAIN_STEPS: e.g. plain YADE alone, with the time its set-up needs at 250k
   PYTHONUNBUFFERED=1 timeout $limit "$SRC/tools/yade-bundle/yade-segforce-bundle" -j"$NPROC" -n -x "$SRC/benchmarks/gpu/bench_yade.py" "$bed" "$OUT/yade_$n.json" \
     --modes "${YADE_MODES:-offload,resident,plain}" --steps $steps --plain-steps $plain --substeps 1000 --iterations 2 >"$OUT/yade_$n.log" 2>&1
   echo "bench_yade $n exit $?"; grep -v "^Welcome\|^Using\|^TCP\|^XMLRPC\|^Running" "$OUT/yade_$n.log" | tail -30
