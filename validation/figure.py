@@ -201,7 +201,8 @@ def make(fig, size, jobs, build, root, seed):
     elif fig in ("fig2", "fig7"):
         field_figure(os.path.join(out, fig), runs, title)
     else:
-        force_figure(os.path.join(out, fig), runs, title, with_cl=(fig == "fig6"))
+        # runs that differ in their c_l profile alone (figure 6) also show the c_l they measured
+        force_figure(os.path.join(out, fig), runs, title, with_cl=any("--cl-profile" in extra for _, extra in needed))
     for d, (label, (s, r)) in zip(dirs, runs):  # the data behind the figure, run by run
         res.write_csv(os.path.join(out, os.path.basename(d) + ".csv"), r)
     metrics = {"figure": fig, "size": size, "runs": [metrics_of(label, s, r) for label, (s, r) in runs]}

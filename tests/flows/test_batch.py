@@ -41,6 +41,13 @@ class Batch(unittest.TestCase):
             self.assertIn("a directory that does not exist", r.stderr)
             self.assertFalse(os.path.exists(os.path.join(tmp, "results")))
 
+    def test_help_prints_usage_and_creates_nothing(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            r = subprocess.run([os.path.join(BUILD, "yade-segforce-batch"), "--help"], cwd=tmp, capture_output=True, text=True, timeout=60)
+            self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+            self.assertIn("usage", (r.stdout + r.stderr).lower())
+            self.assertEqual(os.listdir(tmp), [])
+
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)
