@@ -46,7 +46,8 @@ def main(argv=None):
     ap.add_argument("--reduced-runs", help="where the physics group's runs live (default OUT/reduced-tests)")
     ap.add_argument("--reuse", action="store_true", help="re-check finished physics runs instead of running them again")
     a = ap.parse_args(argv)
-    runs = a.reduced_runs or os.path.join(a.out, "reduced-tests")
+    a.out = os.path.abspath(a.out)  # ctest runs the tests in its own directories
+    runs = os.path.abspath(a.reduced_runs or os.path.join(a.out, "reduced-tests"))
     os.makedirs(runs, exist_ok=True)
     os.makedirs(a.out, exist_ok=True)
     rows, ok = [], True
