@@ -64,7 +64,7 @@ def main(argv=None):
             m = figure.make(fig, a.size, a.jobs, a.build, os.path.join(a.out, "figures"), 1)
             worst = max((r.get("max_abs_sum_rule_residual") or 0) for r in m.get("runs", []))
             rows.append(("figure", fig, worst < 1e-9, "max |sum-rule residual| %.1e; %s" % (worst, "; ".join(
-                "%s: rms(DEM-model) F_l %.3f = %.1f x the DEM's error bar (F_l_std)" % (r["run"], r["rms_dem_minus_model_F_l"], r["rms_dem_minus_model_F_l"] / r["mean_dem_std_F_l"]) for r in m["runs"] if "rms_dem_minus_model_F_l" in r))))
+                "%s: rms(DEM-model) F_l %.3f = %.1f x the DEM's error bar (F_l_std)" % (r["run"], r["rms_dem_minus_model_F_l"], r["rms_dem_minus_model_F_l"] / (r["mean_dem_std_F_l"] or float("nan"))) for r in m["runs"] if "rms_dem_minus_model_F_l" in r))))
             ok &= worst < 1e-9
         except Exception as e:  # a figure that cannot be made is a failure, not a crash of the suite
             rows.append(("figure", fig, False, str(e)[:500]))
