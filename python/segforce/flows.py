@@ -337,8 +337,8 @@ def _parser(flow, preset):
                    help="run the step on segforce's offload instead of YADE's contact loop and integrator: on the GPU (cuda, needs a "
                         "CUDA build and a device) or on the CPU cores (cpu); the same physics (src/offload/README.md)")
     p.add_argument("--gpu", dest="offload", action="store_const", const="cuda", help="the same as --offload cuda")
-    add("offload_mode", "resident: the offload takes the whole step (default); contacts: contacts only, YADE's engines integrate",
-        choices=("resident", "contacts"))
+    p.add_argument("--offload-mode", "--gpu-mode", dest="offload_mode", default=base.offload_mode, choices=("resident", "contacts"),
+                   help="resident: the offload takes the whole step (default); contacts: contacts only, YADE's engines integrate")
     add("out", "output directory (default: results/<flow>-<size>-<stamp>)", type=str)
     p.add_argument("--resume", metavar="DIR", default=None, help="continue the run checkpointed in DIR")
     add("checkpoint_every", "wall-clock seconds between checkpoints", type=float)

@@ -103,6 +103,13 @@ class Refused(unittest.TestCase):
         self.assertEqual(r.returncode, 2)
         self.assertIn("error: R = d_l/d_s must be > 1", r.stderr)
 
+    def test_offload_options(self):
+        p, _ = make_params("linear-gravity", ["--gpu", "--gpu-mode", "contacts"])  # the names the issues and README use
+        self.assertEqual((p.offload, p.offload_mode), ("cuda", "contacts"))
+        p, _ = make_params("linear-gravity", ["--offload", "cpu"])
+        self.assertEqual((p.offload, p.offload_mode), ("cpu", "resident"))
+        self.assertEqual(make_params("linear-gravity", [])[0].offload, "")  # YADE's own engines unless asked
+
     def test_every_flow_has_a_script(self):
         for name in FLOWS:
             self.assertTrue(os.path.exists(os.path.join(SCRIPTS, name + ".py")), name)
