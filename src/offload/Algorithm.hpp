@@ -281,24 +281,36 @@ struct PairArrays {
 	double *       force[3], *torque1[3], *torque2[3], *normalF, *penetration; // results of the last step
 };
 
-SEGFORCE_HD void pairKernelBody(const ViscElConstants& c, double dt, const Grid& g, const SphereArrays& s, const PairArrays& p, int k)
+// One step of candidate pair k: its history, force, normal force and penetration stored in p (torques are not:
+// the caller keeps or spreads them); false when the pair is not in contact after the step.
+SEGFORCE_HD bool pairStepStored(const ViscElConstants& c, double dt, const Grid& g, const SphereArrays& s, const PairArrays& p, int k,
+                                PairForces& f)
 {
 	const int   i = p.i[k], j = p.j[k];
 	const bool  was = p.inContact[k] != 0;
 	PairHistory h   = { { p.shear[0][k], p.shear[1][k], p.shear[2][k] }, { p.normal[0][k], p.normal[1][k], p.normal[2][k] } };
-	PairForces  f;
 	const bool  now = pairStep(c, dt, sphereKin(s, i), sphereKin(s, j), shiftOf(g, s, i, j), was, h, f);
 	p.inContact[k]  = now;
-	if (!now) return;
+	if (!now) return false;
 	for (int a = 0; a < 3; ++a) {
-		p.shear[a][k]   = (&h.shear.x)[a];
-		p.normal[a][k]  = (&h.normal.x)[a];
-		p.force[a][k]   = (&f.force.x)[a];
-		p.torque1[a][k] = (&f.torque1.x)[a];
-		p.torque2[a][k] = (&f.torque2.x)[a];
+		p.shear[a][k]  = (&h.shear.x)[a];
+		p.normal[a][k] = (&h.normal.x)[a];
+		p.force[a][k]  = (&f.force.x)[a];
 	}
 	p.normalF[k]     = f.normalF;
 	p.penetration[k] = f.penetration;
+	return true;
+}
+
+// One step of pair k with its torques stored too, for gatherBody.
+SEGFORCE_HD void pairKernelBody(const ViscElConstants& c, double dt, const Grid& g, const SphereArrays& s, const PairArrays& p, int k)
+{
+	PairForces f;
+	if (!pairStepStored(c, dt, g, s, p, k, f)) return;
+	for (int a = 0; a < 3; ++a) {
+		p.torque1[a][k] = (&f.torque1.x)[a];
+		p.torque2[a][k] = (&f.torque2.x)[a];
+	}
 }
 
 // Sum of the pair forces on sphere q in increasing pair index: first the pairs listing it as body 2 (their owners

@@ -418,17 +418,9 @@ namespace {
 			const double       dt = settings_.dt;
 			std::fill(f, f + 6 * std::size_t(n), 0.);
 			for (long k = 0; k < m; ++k) {
-				const int   i = pairI_[k], j = pairJ_[k];
-				const bool  was = inContact_[k] != 0;
-				PairHistory h   = { { shear_[0][k], shear_[1][k], shear_[2][k] }, { normal_[0][k], normal_[1][k], normal_[2][k] } };
-				PairForces  r;
-				const bool  now = pairStep(settings_.law, dt, sphereKin(s, i), sphereKin(s, j), shiftOf(grid_, s, i, j), was, h, r);
-				inContact_[k]   = now;
-				if (!now) continue;
-				shear_[0][k] = h.shear.x, shear_[1][k] = h.shear.y, shear_[2][k] = h.shear.z;
-				normal_[0][k] = h.normal.x, normal_[1][k] = h.normal.y, normal_[2][k] = h.normal.z;
-				force_[0][k] = r.force.x, force_[1][k] = r.force.y, force_[2][k] = r.force.z; // for contacts() (stress, diagnostics)
-				normalF_[k] = r.normalF, penetration_[k] = r.penetration;
+				PairForces r;
+				if (!pairStepStored(settings_.law, dt, grid_, s, p, int(k), r)) continue; // forces kept for contacts() (stress, diagnostics)
+				const int i = pairI_[k], j = pairJ_[k];
 				f[j] = f[j] + r.force.x, f[n + j] = f[n + j] + r.force.y, f[2 * n + j] = f[2 * n + j] + r.force.z;
 				f[3 * n + j] = f[3 * n + j] + r.torque2.x, f[4 * n + j] = f[4 * n + j] + r.torque2.y, f[5 * n + j] = f[5 * n + j] + r.torque2.z;
 				f[i] = f[i] - r.force.x, f[n + i] = f[n + i] - r.force.y, f[2 * n + i] = f[2 * n + i] - r.force.z;
