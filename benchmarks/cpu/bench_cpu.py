@@ -23,15 +23,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 BUILD = os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(ROOT, "build"))
 TC, EN, MU, RHO, DT = 1.5e-4, 0.9, 0.5, 1000.0, 3e-6
-
-
-def load_bed(path):
-    with open(path, "rb") as f:
-        n = int(np.frombuffer(f.read(8), dtype="<i8")[0])
-        d = np.frombuffer(f.read(), dtype="<f8")
-    L = d[:3]
-    x, y, z, r, kind = (d[3 + k * n: 3 + (k + 1) * n] for k in range(5))
-    return L, x, y, z, r, kind.astype(int)
+sys.path.insert(0, os.path.join(ROOT, "python"))
+from segforce.offload import load_bed  # noqa: E402 - after the path it needs
 
 
 def lammps_data(bed, path):

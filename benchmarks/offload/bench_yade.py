@@ -16,6 +16,7 @@ import sys
 import time
 
 import numpy as np
+from segforce.offload import load_bed
 from yade import utils
 from yade.wrapper import (Bo1_Sphere_Aabb, ForceResetter, OffloadEngine, Ig2_Sphere_Sphere_ScGeom, InsertionSortCollider, InteractionLoop,
                           Ip2_ViscElMat_ViscElMat_ViscElPhys, LayerRestoringForce, Law2_ScGeom_ViscElPhys_Basic, NewtonIntegrator, Omega,
@@ -36,15 +37,6 @@ ap.add_argument("--substeps", type=int, default=1000)
 ap.add_argument("--iterations", type=int, default=2)
 ap.add_argument("--U", type=float, default=10.0)
 args = ap.parse_args(sys.argv[1:])
-
-
-def load_bed(path):
-    with open(path, "rb") as f:
-        n = int(np.frombuffer(f.read(8), dtype="<i8")[0])
-        d = np.frombuffer(f.read(), dtype="<f8")
-    L = d[:3]
-    x, y, z, r, kind = (d[3 + k * n: 3 + (k + 1) * n] for k in range(5))
-    return L, x, y, z, r, kind.astype(int)
 
 
 def build(path, U):

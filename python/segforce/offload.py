@@ -15,11 +15,25 @@ import math
 import numpy as np
 
 __all__ = ["available", "contact_engines", "make_resident", "run_steps", "engine", "sphere_state", "bed_state", "stress_profile_contact",
-           "CARRIED_BEFORE", "CARRIED_AFTER"]
+           "load_bed", "CARRIED_BEFORE", "CARRIED_AFTER"]
 
 # Engines resident mode carries: before the offload in O.engines (it samples between iterations), and after it.
 CARRIED_BEFORE = ("LayerRestoringForce",)
 CARRIED_AFTER = ("SmoothWall", "VelocityProfileStabilizer", "ForceEngine")
+
+
+def load_bed(path):
+    """A bed as src/offload/bench/offload_bench.cpp's writeBed stores it (little-endian: int64 n, then doubles: the
+    periodic box L[3], then x, y, z, radius and kind (0 free, 1 bottom wall, 2 top wall) of n spheres, each a block).
+    Returns (L, x, y, z, r, kind) as arrays [m]; plain numpy, no YADE needed."""
+    with open(path, "rb") as f:
+        n = int(np.frombuffer(f.read(8), dtype="<i8")[0])
+        d = np.frombuffer(f.read(), dtype="<f8")
+    if d.size != 3 + 5 * n:
+        raise ValueError("%s: %d doubles for %d spheres, expected %d (not a bed of offload_bench?)" % (path, d.size, n, 3 + 5 * n))
+    L = d[:3]
+    x, y, z, r, kind = (d[3 + k * n: 3 + (k + 1) * n] for k in range(5))
+    return L, x, y, z, r, kind.astype(int)
 
 
 def _omega(O=None):
