@@ -104,7 +104,7 @@ class Refused(unittest.TestCase):
         self.assertIn("error: R = d_l/d_s must be > 1", r.stderr)
 
     def test_offload_options(self):
-        p, _ = make_params("linear-gravity", ["--gpu", "--gpu-mode", "contacts"])  # the names the issues and README use
+        p, _ = make_params("linear-gravity", ["--gpu", "--gpu-mode", "contacts"])  # the names the issues use
         self.assertEqual((p.offload, p.offload_mode), ("cuda", "contacts"))
         p, _ = make_params("linear-gravity", ["--offload", "cpu"])
         self.assertEqual((p.offload, p.offload_mode), ("cpu", "resident"))
