@@ -73,6 +73,13 @@ class Presets(unittest.TestCase):
             self.assertAlmostEqual(p.cl_at(0.5), mid)
             self.assertAlmostEqual(p.cl_at(1), top)
 
+    def test_offload_options(self):
+        p, _ = make_params("linear-gravity", ["--gpu", "--gpu-mode", "contacts"])  # the names the issues use
+        self.assertEqual((p.offload, p.offload_mode), ("cuda", "contacts"))
+        p, _ = make_params("linear-gravity", ["--offload", "cpu"])
+        self.assertEqual((p.offload, p.offload_mode), ("cpu", "resident"))
+        self.assertEqual(make_params("linear-gravity", [])[0].offload, "")  # YADE's own engines unless asked
+
 
 class Refused(unittest.TestCase):
     def refused(self, flow, argv, pattern):
@@ -102,13 +109,6 @@ class Refused(unittest.TestCase):
         r = subprocess.run([LAUNCHER, "-n", "-x", os.path.join(SCRIPTS, "parabolic.py"), "--R", "0.8"], capture_output=True, text=True, timeout=120)
         self.assertEqual(r.returncode, 2)
         self.assertIn("error: R = d_l/d_s must be > 1", r.stderr)
-
-    def test_offload_options(self):
-        p, _ = make_params("linear-gravity", ["--gpu", "--gpu-mode", "contacts"])  # the names the issues use
-        self.assertEqual((p.offload, p.offload_mode), ("cuda", "contacts"))
-        p, _ = make_params("linear-gravity", ["--offload", "cpu"])
-        self.assertEqual((p.offload, p.offload_mode), ("cpu", "resident"))
-        self.assertEqual(make_params("linear-gravity", [])[0].offload, "")  # YADE's own engines unless asked
 
     def test_every_flow_has_a_script(self):
         for name in FLOWS:
