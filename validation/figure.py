@@ -2,12 +2,14 @@
 its data (CSV), the figure (PNG + PDF) and metrics with the paper's claims checked (JSON; validation/checks.py)
 into results/figures/<fig>-<size>/.
 
-    python3 validation/figure.py fig3 --size reduced [--jobs 2] [--gpu] [--out DIR] [--build DIR]
+    python3 validation/figure.py fig3 --size reduced [--jobs 2] [--offload cpu|cuda] [--out DIR] [--build DIR]
     python3 validation/figure.py all --size reduced
 
 (with PYTHONPATH=python:build/python). Finished runs with the same options are reused, so figures that share flows
-(2 and 3, 7 and 8, flow a at c_l = 0.5 in 1 and 3) cost them once; --gpu runs new ones with the contact offload
-(same numbers, so its runs and CPU runs are interchangeable). Figures, with the paper's numbers:
+(2 and 3, 7 and 8, flow a at c_l = 0.5 in 1 and 3) cost them once; --offload cpu|cuda (--gpu = --offload cuda) runs new ones
+through the offload's resident step, on the CPU cores or the GPU (the same physics as YADE's engines, agreeing per
+layer within the statistical errors: the reduced group's flow_reduced_offload_*), so offload and YADE runs are
+interchangeable; a reused run keeps the path it was made with (summary.json's params.offload). Figures, with the paper's numbers:
     fig1  (paper 1)  F^g against c_i at R = 2: intruder limits, tanh curves, DEM points of flow (a) at c_l = 0.2, 0.5, 0.8
     fig2  (paper 4)  flow fields of flows a-d at R = 2 (u/U, gdot H/U, dgdot/dz H^2/U, p/(rho phi g0 H), c_l and phi)
     fig3  (paper 5)  F_l, F_s and I of flows a-d at R = 2;   fig4 (paper 6) the same at R = 3
@@ -40,7 +42,6 @@ from segforce.flows import FLOWS, Params, make_params  # noqa: E402
 CONTROLLED = ["linear-gravity", "exponential", "parabolic", "exponential-gravity"]
 NATURAL = ["wall-driven", "wall-driven-gravity", "vertical-chute", "inclined-chute"]
 FIGURES = ["fig%d" % i for i in range(1, 9)]
-OFFLOAD_OPTION = "--gpu"  # the flow scripts' option for the GPU contact offload
 COLUMN_TITLES = {"a": "(a) linear, g", "b": "(b) exponential, g = 0", "c": "(c) parabolic, g = 0", "d": "(d) exponential, g",
                  "e": "(e) wall-driven, g = 0", "f": "(f) wall-driven, g", "g": "(g) vertical chute", "h": "(h) inclined chute"}
 
@@ -83,7 +84,7 @@ def _finished(out):
         return "layers" in json.load(f)
 
 
-def ensure_run(build, root, size, flow, extra, seed, gpu=False):
+def ensure_run(build, root, size, flow, extra, seed, offload=None):
     """Run one flow unless a finished run with these options is there (or resume an interrupted one).
     Returns (directory, 'reused' | 'ran', wall seconds)."""
     out = run_dir(root, size, flow, extra)
@@ -93,7 +94,7 @@ def ensure_run(build, root, size, flow, extra, seed, gpu=False):
     if has_checkpoint(out):
         cmd += ["--resume", out]  # an interrupted earlier attempt
     else:
-        cmd += ["--size", size, "--seed", str(seed), "--out", out] + list(extra) + ([OFFLOAD_OPTION] if gpu else [])
+        cmd += ["--size", size, "--seed", str(seed), "--out", out] + list(extra) + (["--offload", offload] if offload else [])
     t0 = time.time()
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -101,7 +102,7 @@ def ensure_run(build, root, size, flow, extra, seed, gpu=False):
     return out, "ran", time.time() - t0
 
 
-def ensure_runs(needed, size, jobs, build, root, seed, gpu=False):
+def ensure_runs(needed, size, jobs, build, root, seed, offload=None):
     """Every distinct (flow, extra) of needed, the costliest first so that `jobs` workers finish together.
     Returns {label: {"dir", "status", "wall_s", "error"}}; a failed run is recorded, not raised."""
     distinct = {}
@@ -113,7 +114,7 @@ def ensure_runs(needed, size, jobs, build, root, seed, gpu=False):
     def one(item):
         lab, (flow, extra) = item
         try:
-            d, status, wall = ensure_run(build, root, size, flow, extra, seed, gpu)
+            d, status, wall = ensure_run(build, root, size, flow, extra, seed, offload)
             return lab, {"dir": d, "status": status, "wall_s": wall, "error": None}
         except Exception as e:  # noqa: BLE001 - a run that fails is reported with its figure, the others go on
             return lab, {"dir": run_dir(root, size, flow, extra), "status": "failed", "wall_s": None, "error": str(e)}
@@ -418,7 +419,9 @@ def main(argv=None):
     ap.add_argument("--size", choices=("smoke", "reduced", "paper"), default="reduced")
     ap.add_argument("--jobs", type=int, default=2, help="flows run at the same time")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--gpu", action="store_true", help="new runs use the GPU contact offload (%s of the flow scripts)" % OFFLOAD_OPTION)
+    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None,
+                    help="new runs take the offload's resident step on the CPU cores or the GPU (the flow scripts' --offload)")
+    ap.add_argument("--gpu", action="store_true", help="the same as --offload cuda")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")),
                     help="build directory holding yade-segforce (default $SEGFORCE_BUILD_DIR or build/)")
     ap.add_argument("--out", default=os.path.join(SRC, "results", "figures"))
@@ -426,7 +429,7 @@ def main(argv=None):
     if not os.access(os.path.join(a.build, "yade-segforce"), os.X_OK):
         ap.error("no launcher %s: build the project or pass --build" % os.path.join(a.build, "yade-segforce"))
     figs = FIGURES if a.figure == "all" else [a.figure]
-    info = ensure_runs([run for f in figs for run in runs_of(f)], a.size, a.jobs, a.build, a.out, a.seed, a.gpu)
+    info = ensure_runs([run for f in figs for run in runs_of(f)], a.size, a.jobs, a.build, a.out, a.seed, "cuda" if a.gpu else a.offload)
     made = [make(f, a.size, info, a.out) for f in figs]
     return 0 if all(m["passed"] for m in made) else 1
 

@@ -2,7 +2,7 @@
 (validation/checks.py), drift against the history (validation/drift.py), and a report (validation/report.py).
 
     python3 validation/nightly.py [--size reduced] [--figures fig3,fig8] [--budget-hours 2 --cores 2]
-                                  [--ref-run-minutes 10] [--gpu] [--out DIR] [--history FILE] [--dry-run]
+                                  [--ref-run-minutes 10] [--offload cpu|cuda] [--out DIR] [--history FILE] [--dry-run]
 
 (PYTHONPATH=python:build/python). The night passes when every required check passes, no metric drifted and every
 figure could be made; it exits 1 otherwise (2 for bad options). It does not pass or fail on the sum rule, an identity
@@ -12,10 +12,11 @@ report.json, the figures and their runs; appends the night to --history (default
 The plan. Without --figures, figures are taken in PRIORITY order while the runs they add fit the budget: each run's
 cost is its particle-steps relative to one reduced run of flow (a), which takes --ref-run-minutes on one worker (a core,
 or the GPU with --gpu), or what the run took last time it was made (the history knows); runs are packed onto --cores
-workers, costliest first. At reduced size on 2 cores in 2 hours with the fast path (10 min a reference run) the night
+workers, costliest first. At reduced size on 2 cores in 2 hours with the fast path (--offload cpu: the offload's
+resident step on the CPU, 10 min a reference run) the night
 covers figures 1, 2, 3, 5, 6, 7, 8 (about 1.5 h); figure 4 (R = 3: 3x the particles) is left to a weekly run
-(--figures fig4). With plain YADE (--ref-run-minutes 60) the night covers figures 7 and 8. A paper-size night on a GPU
-machine: --size paper --gpu --cores 1 --ref-run-minutes 0.075 --budget-hours 4 (every figure, ~3 h on one H100).
+(--figures fig4). With YADE's engines (no --offload, --ref-run-minutes 60) the night covers figures 7 and 8. A
+paper-size night on a GPU machine: --size paper --offload cuda (= --gpu) --cores 1 --ref-run-minutes 0.075 --budget-hours 4 (every figure, ~3 h on one H100).
 --dry-run prints the plan and its estimate and stops.
 """
 import argparse
@@ -81,11 +82,13 @@ def versions(figs):
     return v
 
 
-def measured_minutes(history, size, gpu):
-    """{run label: wall minutes} of the last night of this size and device that had each run."""
+def measured_minutes(history, size, offload):
+    """{run label: wall minutes} of the last night of this size and path (None: YADE's engines; 'cpu', 'cuda': the
+    offload) that had each run. Older entries have only "gpu": True meant the offload on CUDA."""
     out = {}
     for e in history:
-        if e.get("size") == size and bool(e.get("gpu")) == gpu:
+        path = e.get("offload", "cuda" if e.get("gpu") else None)
+        if e.get("size") == size and path == offload:
             out.update({k: v for k, v in (e.get("run_minutes") or {}).items() if isinstance(v, (int, float)) and v > 0})
     return out
 
@@ -125,7 +128,9 @@ def main(argv=None):
     ap.add_argument("--cores", type=int, default=2, help="workers: runs at the same time (each on one core, or one GPU)")
     ap.add_argument("--ref-run-minutes", type=float, default=10.0,
                     help="minutes a reduced run of flow (a) takes on one worker (10: the fast path; 60: plain YADE on one core)")
-    ap.add_argument("--gpu", action="store_true", help="new runs use the GPU contact offload (paper-size nights on a GPU machine)")
+    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None,
+                    help="new runs take the offload's resident step on the CPU cores (the fast CPU path) or the GPU")
+    ap.add_argument("--gpu", action="store_true", help="the same as --offload cuda (paper-size nights on a GPU machine)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=None, help="default results/nightly/<date>-<size>")
@@ -143,8 +148,9 @@ def main(argv=None):
         figs = None
     if a.budget_hours <= 0 or a.cores < 1 or a.ref_run_minutes <= 0:
         ap.error("--budget-hours and --ref-run-minutes must be > 0 and --cores >= 1")
+    offload = "cuda" if a.gpu else a.offload
     history = drift.load(a.history)
-    figs, run_minutes, estimate = plan(a.size, figs, a.budget_hours, a.cores, a.ref_run_minutes, measured_minutes(history, a.size, a.gpu))
+    figs, run_minutes, estimate = plan(a.size, figs, a.budget_hours, a.cores, a.ref_run_minutes, measured_minutes(history, a.size, offload))
     print("nightly plan, %s size: %s; %d runs, estimated %.0f min on %d worker(s) (budget %.1f h)"
           % (a.size, ", ".join(figs) or "nothing fits", len(run_minutes), estimate, a.cores, a.budget_hours))
     for lab, m in sorted(run_minutes.items(), key=lambda kv: -kv[1]):
@@ -160,7 +166,7 @@ def main(argv=None):
 
     t0 = time.time()
     needed = [run for f in figs for run in figure.runs_of(f)]
-    info = figure.ensure_runs(needed, a.size, a.cores, a.build, root, a.seed, a.gpu)
+    info = figure.ensure_runs(needed, a.size, a.cores, a.build, root, a.seed, offload)
     t_runs = time.time() - t0
     made, failures = [], []
     if not figs:  # a night that checks nothing must not pass
@@ -201,7 +207,7 @@ def main(argv=None):
         "passed": passed, "date": stamp.isoformat(timespec="seconds"), "commit": commit, "dirty": dirty, "size": a.size,
         "machine": machine(), "versions": versions(made),
         "plan": {"figures": figs, "estimated_minutes": round(estimate, 1), "budget_hours": a.budget_hours, "workers": a.cores,
-                 "ref_run_minutes": a.ref_run_minutes, "gpu": a.gpu, "runs_dir": root, "history": a.history},
+                 "ref_run_minutes": a.ref_run_minutes, "offload": offload, "runs_dir": root, "history": a.history},
         "times": {"runs_s": round(t_runs, 1), "total_s": round(time.time() - t0, 1)},
         "figures": made, "drift": found, "failures": failures,
         "runs": [{"run": lab, "status": info[lab]["status"], "dir": info[lab]["dir"], "error": info[lab]["error"],
@@ -211,7 +217,7 @@ def main(argv=None):
     rep = res.clean(rep)
     report.write_json(os.path.join(out, "report.json"), rep)
     report.write_html(os.path.join(out, "report.html"), rep)
-    drift.append(a.history, {"date": rep["date"], "commit": commit, "dirty": dirty, "machine": rep["machine"], "size": a.size, "gpu": a.gpu,
+    drift.append(a.history, {"date": rep["date"], "commit": commit, "dirty": dirty, "machine": rep["machine"], "size": a.size, "gpu": offload == "cuda", "offload": offload,
                              "figures": figs, "passed": passed, "checks_passed": figs_ok, "drift_ok": not drift.drifted(found), "accepted": a.accept_drift,
                              "metrics": metrics, "run_minutes": res.clean(minutes), "report": os.path.join(out, "report.html")})
     print("nightly: %s, report in %s" % ("PASS" if passed else "FAIL", os.path.join(out, "report.html")))

@@ -3,7 +3,7 @@
 the paper's claim.
 
     python3 validation/sensitivity.py CHECK [--size reduced|smoke|paper] [--flow FLOW] [--seed 1] [--jobs 1]
-                                            [--extra "OPTIONS"] [--out results/sensitivity]
+                                            [--offload cpu|cuda] [--extra "OPTIONS"] [--out results/sensitivity]
 
 (PYTHONPATH=python:build/python). CHECK is one of (the claims are the paper's, section 2 unless said):
     reassign     layers assigned at shear onset only (--reassign-time 0) against assigned then and re-assigned at the
@@ -17,7 +17,8 @@ the paper's claim.
     mu           friction 0.2, 0.5, 0.8: "relatively insensitive ... except for very low friction coefficients
                  (mu <= 0.2)": 0.8 is judged against 0.5 (5 %); 0.2 is reported, the paper expecting a change
     all          every check in turn
---extra passes options to every run (e.g. a tiny box for testing the command). The default flow is (a), the paper's
+--extra passes options to every run (e.g. a tiny box for testing the command); --offload runs new ones through the
+offload's resident step (as validation/figure.py's: same physics, and the runs are interchangeable with YADE's). The default flow is (a), the paper's
 base case (its F_l ~ 1.3 is far from 0, so 5 % of it is resolvable); kv defaults to flow (b), whose constant
 k_v = 0.02 kg/s the paper's sweep is about. Writes OUT/<check>-<flow>-<size>/: table.txt, table.csv, result.json,
 <check>.png/.pdf; the runs live in OUT/runs/ and are shared between checks.
@@ -283,7 +284,7 @@ def run_check(check, a):
     _, reference, variants, claim, kind = checks(flow, p)[check]
     jobs = [(flow, a.extra + extra) for _, extra in variants]
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        dirs = list(pool.map(lambda j: figure.ensure_run(a.build, a.out, a.size, j[0], j[1], a.seed)[0], jobs))
+        dirs = list(pool.map(lambda j: figure.ensure_run(a.build, a.out, a.size, j[0], j[1], a.seed, a.offload)[0], jobs))
     summaries = []
     for d in dirs:
         with open(os.path.join(d, "summary.json")) as f:
@@ -305,6 +306,7 @@ def main(argv=None):
     ap.add_argument("--flow", choices=sorted(flows.FLOWS), default=None, help="flow to check (default: per check, see above)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1, help="runs at the same time")
+    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None, help="new runs take the offload's resident step (the flow scripts' --offload)")
     ap.add_argument("--extra", default="", help="options added to every run, e.g. \"--L 4 --W 3 --H 8\"")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=os.path.join(SRC, "results", "sensitivity"))

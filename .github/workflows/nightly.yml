@@ -37,7 +37,7 @@ jobs:
           FIGURES: ${{ github.event.schedule == '0 4 * * 0' && 'fig4' || inputs.figures }}
         run: |
           mkdir -p "$HOME/segforce-nightly"
-          validation/schedule/nightly.sh --size "$SIZE" ${FIGURES:+--figures "$FIGURES"} --cores 2 --budget-hours 2 \
+          validation/schedule/nightly.sh --size "$SIZE" ${FIGURES:+--figures "$FIGURES"} --offload cpu --cores 2 --budget-hours 2 \
             --out nightly-out --runs "$HOME/segforce-nightly/runs-$GITHUB_RUN_ID" --history "$HOME/segforce-nightly/history.jsonl"
       - name: keep the history with the report
         if: always()

@@ -36,6 +36,7 @@ ap.add_argument("--plain-steps", type=int, default=40)
 ap.add_argument("--substeps", type=int, default=1000)
 ap.add_argument("--iterations", type=int, default=2)
 ap.add_argument("--U", type=float, default=10.0)
+ap.add_argument("--skin", type=float, default=float("nan"), help="the offload's Verlet skin [m] (nan: its default, the smallest radius)")
 args = ap.parse_args(sys.argv[1:])
 
 
@@ -94,7 +95,7 @@ gravity = (0, 0, -9.81)
 
 for mode in args.modes.split(","):
     if mode == "offload":
-        eng = OffloadEngine(device=args.device, label="contacts")
+        eng = OffloadEngine(device=args.device, skin=args.skin, label="contacts")
         O.engines = [ForceResetter(), eng, lrf, vps, NewtonIntegrator(damping=0, gravity=gravity, label="newton")]
         O.dt = DT
         O.run(20, True)  # warm-up: lists built, device started
@@ -102,7 +103,7 @@ for mode in args.modes.split(","):
     elif mode == "resident":
         from segforce import offload
         if not any(isinstance(e, OffloadEngine) for e in O.engines):
-            eng = OffloadEngine(device=args.device, label="contacts")
+            eng = OffloadEngine(device=args.device, skin=args.skin, label="contacts")
             O.engines = [ForceResetter(), eng, lrf, vps, NewtonIntegrator(damping=0, gravity=gravity, label="newton")]
             O.dt = DT
             O.run(2, True)

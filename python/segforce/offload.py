@@ -27,9 +27,12 @@ def load_bed(path):
     periodic box L[3], then x, y, z, radius and kind (0 free, 1 bottom wall, 2 top wall) of n spheres, each a block).
     Returns (L, x, y, z, r, kind) as arrays [m]; plain numpy, no YADE needed."""
     with open(path, "rb") as f:
-        n = int(np.frombuffer(f.read(8), dtype="<i8")[0])
-        d = np.frombuffer(f.read(), dtype="<f8")
-    if d.size != 3 + 5 * n:
+        head, body = f.read(8), f.read()
+    if len(head) < 8 or len(body) % 8:
+        raise ValueError("%s: %d bytes, not an 8-byte count followed by doubles (not a bed of offload_bench?)" % (path, len(head) + len(body)))
+    n = int(np.frombuffer(head, dtype="<i8")[0])
+    d = np.frombuffer(body, dtype="<f8")
+    if n < 0 or d.size != 3 + 5 * n:
         raise ValueError("%s: %d doubles for %d spheres, expected %d (not a bed of offload_bench?)" % (path, d.size, n, 3 + 5 * n))
     L = d[:3]
     x, y, z, r, kind = (d[3 + k * n: 3 + (k + 1) * n] for k in range(5))

@@ -15,7 +15,9 @@ import unittest
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.environ["SEGFORCE_SOURCE_DIR"], "python"))
 from resume_common import TINY, run, same_numbers, summary  # noqa: E402
+from segforce.offload import load_bed  # noqa: E402
 
 
 class Offload(unittest.TestCase):
@@ -62,6 +64,36 @@ class Offload(unittest.TestCase):
         self.assertEqual(rc, 2)
         self.assertIn("--gpu refused:", log)
         self.assertIn("--offload cpu", log)
+
+
+class BedFiles(unittest.TestCase):
+    """offload_bench's bed files (read by the CPU and offload benchmarks): a bed reads back as written, and a file
+    that is not one is refused by name instead of with numpy's reshaping error."""
+
+    def write(self, name, blob):
+        path = os.path.join(self.tmp.name, name)
+        with open(path, "wb") as f:
+            f.write(blob)
+        return path
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.addCleanup(self.tmp.cleanup)
+
+    def test_round_trip(self):
+        n, L = 3, [0.1, 0.05, 0.2]
+        cols = np.arange(5 * n, dtype="<f8") * 1e-3
+        cols[4 * n:] = [0, 1, 2]
+        L_, x, y, z, r, kind = load_bed(self.write("bed.bin", np.int64(n).astype("<i8").tobytes() + np.array(L, "<f8").tobytes() + cols.tobytes()))
+        np.testing.assert_array_equal(L_, L)
+        np.testing.assert_array_equal(np.concatenate([x, y, z, r]), cols[:4 * n])
+        self.assertEqual(kind.tolist(), [0, 1, 2])
+
+    def test_not_a_bed_is_refused(self):
+        good = np.int64(1).astype("<i8").tobytes() + np.zeros(8, "<f8").tobytes()
+        for name, blob in (("empty", b""), ("short", b"abc"), ("odd", good[:-3]), ("count", good[:-8]), ("negative", np.int64(-2).astype("<i8").tobytes())):
+            with self.subTest(name), self.assertRaisesRegex(ValueError, "not a bed of offload_bench"):
+                load_bed(self.write(name, blob))
 
 
 if __name__ == "__main__":

@@ -77,5 +77,30 @@ class Figures(unittest.TestCase):
         self.assertAlmostEqual(p[-1], 0.0)
 
 
+class NewRuns(unittest.TestCase):
+    """A missing run is made by the flow script with the figure's options and the path asked for (a stand-in
+    launcher records its command line)."""
+
+    def test_offload_option_reaches_the_flow_script(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            build, log = os.path.join(tmp, "build"), os.path.join(tmp, "argv")
+            os.makedirs(build)
+            with open(os.path.join(build, "yade-segforce"), "w") as f:
+                f.write("#!/bin/sh\necho \"$@\" >> %s\n" % log)
+            os.chmod(os.path.join(build, "yade-segforce"), 0o755)
+            for offload, expect in ((None, None), ("cpu", "--offload cpu"), ("cuda", "--offload cuda")):
+                root = os.path.join(tmp, str(offload))
+                d, status, _ = figure.ensure_run(build, root, SIZE, "exponential", ["--c-l", "0.2"], 3, offload)
+                self.assertEqual(status, "ran")
+                self.assertEqual(d, os.path.join(root, "runs", "exponential-reduced-c-l-0.2"))
+                with open(log) as f:
+                    argv = f.read().splitlines()[-1]
+                self.assertIn("scripts/exponential.py --size reduced --seed 3 --out %s --c-l 0.2" % d, argv)
+                if expect:
+                    self.assertTrue(argv.endswith(expect), argv)
+                else:
+                    self.assertNotIn("--offload", argv)
+
+
 if __name__ == "__main__":
     unittest.main(verbosity=2)

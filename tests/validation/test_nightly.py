@@ -111,5 +111,19 @@ class Nightly(unittest.TestCase):
         self.assertEqual(e.exception.code, 2)
 
 
+class RunTimes(unittest.TestCase):
+    def test_a_night_is_costed_by_nights_on_the_same_path(self):
+        """The plan's run times come from earlier nights of the same size and path: YADE's engines, the offload on
+        the CPU or on CUDA (older entries know only "gpu")."""
+        history = [{"size": "reduced", "gpu": True, "run_minutes": {"a": 1.0}},
+                   {"size": "reduced", "gpu": False, "offload": "cpu", "run_minutes": {"a": 2.0}},
+                   {"size": "reduced", "gpu": False, "offload": None, "run_minutes": {"a": 3.0, "b": 4.0}},
+                   {"size": "smoke", "gpu": False, "offload": "cpu", "run_minutes": {"a": 5.0}},
+                   {"size": "reduced", "gpu": False, "offload": "cpu", "run_minutes": {"b": 6.0}}]
+        self.assertEqual(nightly.measured_minutes(history, "reduced", "cuda"), {"a": 1.0})
+        self.assertEqual(nightly.measured_minutes(history, "reduced", "cpu"), {"a": 2.0, "b": 6.0})
+        self.assertEqual(nightly.measured_minutes(history, "reduced", None), {"a": 3.0, "b": 4.0})
+
+
 if __name__ == "__main__":
     unittest.main(verbosity=2)
