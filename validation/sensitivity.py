@@ -165,7 +165,8 @@ def analyse(check, flow, size, variants, reference, claim, kind, summaries):
     rows, verdicts = [], []
     for (label, extra), s in zip(variants, summaries):
         st = stats[label]
-        row = {"variant": label, "options": " ".join(extra), "run": s.get("_dir"), "interior_layers": st["interior_layers"],
+        # each run's own layers: two runs of a lid flow can hold different counts (a top layer that one lid reaches)
+        row = {"variant": label, "options": " ".join(extra), "run": s.get("_dir"), "interior_layers": st["interior_layers"], "z_over_H": st["z_over_H"],
                "wall_time_s": s.get("wall_time_s"), "steady": (s.get("steady") or {}).get("averaging_before_steady") is False}
         for sp in ("l", "s"):
             d = st["mean_F_" + sp] - ref["mean_F_" + sp]
@@ -226,7 +227,7 @@ def table_text(result):
     lines.append("per layer (z/H: F_l +- err | F_s +- err):")
     for r in result["rows"]:
         cells = ["%.2f: %.2f+-%.2f | %.2f+-%.2f" % (z, fl, el, fs, es) for z, fl, el, fs, es in
-                 zip(result["z_over_H"], r["layers_F_l"], r["layers_F_l_err"], r["layers_F_s"], r["layers_F_s_err"])]
+                 zip(r["z_over_H"], r["layers_F_l"], r["layers_F_l_err"], r["layers_F_s"], r["layers_F_s_err"])]
         lines.append("  %-24s %s" % (r["variant"], "; ".join(cells)))
     lines.append("verdict: %s%s" % (result["verdict"].upper(), " (" + result["note"] + ")" if result.get("note") else ""))
     return "\n".join(lines)
@@ -253,11 +254,10 @@ def plot(result, path):
     panels = 3 if result["check"] == "kv" else 2
     fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 4.2), squeeze=False)
     axes = axes[0]
-    zh = np.array(result["z_over_H"])
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, r in enumerate(result["rows"]):
         for ax, sp in zip(axes[:2], ("l", "s")):
-            ax.errorbar(r["layers_F_" + sp], zh + 0.01 * (i - len(result["rows"]) / 2), xerr=r["layers_F_%s_err" % sp], fmt="o-",
+            ax.errorbar(r["layers_F_" + sp], np.array(r["z_over_H"]) + 0.01 * (i - len(result["rows"]) / 2), xerr=r["layers_F_%s_err" % sp], fmt="o-",
                         ms=4, lw=1, capsize=2, color=colours[i % len(colours)], label=r["variant"])
     for ax, sp in zip(axes[:2], ("l", "s")):
         ax.set_xlabel(r"$\hat F_%s$" % sp)

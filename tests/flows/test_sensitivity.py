@@ -59,6 +59,24 @@ class KvCheck(unittest.TestCase):
         self.assertEqual(sensitivity.analyse("kv", "exponential", "reduced", variants, reference, claim, kind, runs)["verdict"], "fail")
 
 
+class LayerCounts(unittest.TestCase):
+    def test_runs_with_different_layer_counts(self):
+        """Two runs of a lid flow may hold different numbers of layers (one lid reaching a further layer): the table
+        and the plot take each run's own layers, and the verdict its interior."""
+        p = sensitivity.flows.make_params("linear-gravity", ["--size", "reduced"])[0]
+        _, reference, variants, claim, kind = sensitivity.checks("linear-gravity", p)["reassign"]
+        runs = [made_up_run("linear-gravity", 0.02, 0.0), made_up_run("linear-gravity", 0.02, 0.0)]
+        top = dict(runs[0]["layers"][-1], z_over_H=1.08, touches_wall=True, F_l=None, F_s=None)
+        runs[0]["layers"].append(top)
+        res = sensitivity.analyse("reassign", "linear-gravity", "reduced", variants, reference, claim, kind, runs)
+        self.assertEqual([len(r["z_over_H"]) for r in res["rows"]], [7, 6])
+        self.assertEqual(res["verdict"], "pass")  # the same interior layers
+        self.assertEqual(len(sensitivity.table_text(res).splitlines()[-2].split(";")), 6)
+        with tempfile.TemporaryDirectory() as out:
+            sensitivity.write(res, out)
+            self.assertGreater(os.path.getsize(os.path.join(out, "reassign.png")), 5000)
+
+
 class TinyCheck(unittest.TestCase):
     def test_reassign_check_on_two_tiny_runs(self):
         with tempfile.TemporaryDirectory() as out:
