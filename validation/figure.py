@@ -6,10 +6,10 @@ into results/figures/<fig>-<size>/.
     python3 validation/figure.py all --size reduced
 
 (with PYTHONPATH=python:build/python). Finished runs with the same options are reused, so figures that share flows
-(2 and 3, 7 and 8, flow a at c_l = 0.5 in 1 and 3) cost them once; --offload cpu|cuda (--gpu = --offload cuda) runs new ones
-through the offload's resident step, on the CPU cores or the GPU (the same physics as YADE's engines, agreeing per
-layer within the statistical errors: the reduced group's flow_reduced_offload_*), so offload and YADE runs are
-interchangeable; a reused run keeps the path it was made with (summary.json's params.offload). Figures, with the paper's numbers:
+(2 and 3, 7 and 8, flow a at c_l = 0.5 in 1 and 3) cost them once; --offload cpu|cuda (--gpu = --offload cuda) runs
+new ones through the offload's resident step, on the CPU cores or the GPU: the same physics as YADE's engines (the
+reduced group's flow_reduced_offload_* compares the two per layer), so offload and YADE runs are interchangeable; a
+reused run keeps the path it was made with (summary.json's params.offload). Figures, with the paper's numbers:
     fig1  (paper 1)  F^g against c_i at R = 2: intruder limits, tanh curves, DEM points of flow (a) at c_l = 0.2, 0.5, 0.8
     fig2  (paper 4)  flow fields of flows a-d at R = 2 (u/U, gdot H/U, dgdot/dz H^2/U, p/(rho phi g0 H), c_l and phi)
     fig3  (paper 5)  F_l, F_s and I of flows a-d at R = 2;   fig4 (paper 6) the same at R = 3
