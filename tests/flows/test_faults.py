@@ -9,6 +9,7 @@ import os
 import random
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -25,6 +26,13 @@ RUN = TINY + ["--avg-end", "0.08", "--sample", "0.001", "--restart-every", "0.00
 KILLS = 20
 SETTLING_KILLS = 3   # the first starts are killed while the bed settles: no checkpoint yet, the resume must refuse
 BRANCHES = (4, 9, 14, 19)  # after these kills a copy of the run is resumed straight to its end and compared
+
+
+def not_copied(folder, names):
+    """What a branch copy of a killed run leaves out: the lock, and named pipes. A kill while a checkpoint is being
+    written leaves that partial set (checkpoints/.tmp-N, which the runner never reads and replaces) with the pipe the
+    scene was streaming through, which copytree cannot copy (a race this test met on a fresh clone)."""
+    return [n for n in names if n == ".lock" or stat.S_ISFIFO(os.lstat(os.path.join(folder, n)).st_mode)]
 
 
 class Faults(unittest.TestCase):
@@ -104,7 +112,7 @@ class Faults(unittest.TestCase):
                 self.assertIn("in use by another running process", msg)
             if k in BRANCHES and has_checkpoint(out):
                 copy = os.path.join(self.tmp.name, "branch-%d" % k)
-                shutil.copytree(out, copy, ignore=shutil.ignore_patterns(".lock"))
+                shutil.copytree(out, copy, ignore=not_copied)
                 rc, msg = run("--resume", copy)
                 self.assertEqual(rc, 0, msg[-3000:])
                 same_numbers(self, self.ref, summary(copy))
