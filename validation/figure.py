@@ -84,6 +84,19 @@ def _finished(out):
         return "layers" in json.load(f)
 
 
+def add_offload_options(ap):
+    """The validation drivers' choice of path for the runs they make: --offload cpu|cuda, --gpu = --offload cuda."""
+    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None,
+                    help="new runs take the offload's resident step on the CPU cores (the fast CPU path) or the GPU "
+                         "(the flow scripts' --offload); default: YADE's engines")
+    ap.add_argument("--gpu", action="store_true", help="the same as --offload cuda")
+
+
+def offload_of(a):
+    """The path of new runs from add_offload_options' arguments: None (YADE's engines), 'cpu' or 'cuda'."""
+    return "cuda" if a.gpu else a.offload
+
+
 def ensure_run(build, root, size, flow, extra, seed, offload=None):
     """Run one flow unless a finished run with these options is there (or resume an interrupted one).
     Returns (directory, 'reused' | 'ran', wall seconds)."""
@@ -419,9 +432,7 @@ def main(argv=None):
     ap.add_argument("--size", choices=("smoke", "reduced", "paper"), default="reduced")
     ap.add_argument("--jobs", type=int, default=2, help="flows run at the same time")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None,
-                    help="new runs take the offload's resident step on the CPU cores or the GPU (the flow scripts' --offload)")
-    ap.add_argument("--gpu", action="store_true", help="the same as --offload cuda")
+    add_offload_options(ap)
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")),
                     help="build directory holding yade-segforce (default $SEGFORCE_BUILD_DIR or build/)")
     ap.add_argument("--out", default=os.path.join(SRC, "results", "figures"))
@@ -429,7 +440,7 @@ def main(argv=None):
     if not os.access(os.path.join(a.build, "yade-segforce"), os.X_OK):
         ap.error("no launcher %s: build the project or pass --build" % os.path.join(a.build, "yade-segforce"))
     figs = FIGURES if a.figure == "all" else [a.figure]
-    info = ensure_runs([run for f in figs for run in runs_of(f)], a.size, a.jobs, a.build, a.out, a.seed, "cuda" if a.gpu else a.offload)
+    info = ensure_runs([run for f in figs for run in runs_of(f)], a.size, a.jobs, a.build, a.out, a.seed, offload_of(a))
     made = [make(f, a.size, info, a.out) for f in figs]
     return 0 if all(m["passed"] for m in made) else 1
 

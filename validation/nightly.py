@@ -128,9 +128,7 @@ def main(argv=None):
     ap.add_argument("--cores", type=int, default=2, help="workers: runs at the same time (each on one core, or one GPU)")
     ap.add_argument("--ref-run-minutes", type=float, default=10.0,
                     help="minutes a reduced run of flow (a) takes on one worker (10: the fast path; 60: plain YADE on one core)")
-    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None,
-                    help="new runs take the offload's resident step on the CPU cores (the fast CPU path) or the GPU")
-    ap.add_argument("--gpu", action="store_true", help="the same as --offload cuda (paper-size nights on a GPU machine)")
+    figure.add_offload_options(ap)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=None, help="default results/nightly/<date>-<size>")
@@ -148,7 +146,7 @@ def main(argv=None):
         figs = None
     if a.budget_hours <= 0 or a.cores < 1 or a.ref_run_minutes <= 0:
         ap.error("--budget-hours and --ref-run-minutes must be > 0 and --cores >= 1")
-    offload = "cuda" if a.gpu else a.offload
+    offload = figure.offload_of(a)
     history = drift.load(a.history)
     figs, run_minutes, estimate = plan(a.size, figs, a.budget_hours, a.cores, a.ref_run_minutes, measured_minutes(history, a.size, offload))
     print("nightly plan, %s size: %s; %d runs, estimated %.0f min on %d worker(s) (budget %.1f h)"

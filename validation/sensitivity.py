@@ -3,7 +3,7 @@
 the paper's claim.
 
     python3 validation/sensitivity.py CHECK [--size reduced|smoke|paper] [--flow FLOW] [--seed 1] [--jobs 1]
-                                            [--offload cpu|cuda] [--extra "OPTIONS"] [--out results/sensitivity]
+                                            [--offload cpu|cuda | --gpu] [--extra "OPTIONS"] [--out results/sensitivity]
 
 (PYTHONPATH=python:build/python). CHECK is one of (the claims are the paper's, section 2 unless said):
     reassign     layers assigned at shear onset only (--reassign-time 0) against assigned then and re-assigned at the
@@ -184,7 +184,7 @@ def analyse(check, flow, size, variants, reference, claim, kind, summaries):
             row["kv"] = float(extra[1])
         rows.append(row)
     result = {"check": check, "flow": flow, "size": size, "claim": claim, "reference": reference, "threshold": THRESHOLD,
-              "error_how": ref["error_how"], "z_over_H": ref["z_over_H"], "rows": rows}
+              "error_how": ref["error_how"], "rows": rows}
     if kind == "kv":
         tol = PROFILE_TOLERANCE.get(flow, PROFILE_TOLERANCE_DEFAULT)
         held = {r["kv"]: r["profile_deviation"] <= tol for r in rows}
@@ -284,7 +284,7 @@ def run_check(check, a):
     _, reference, variants, claim, kind = checks(flow, p)[check]
     jobs = [(flow, a.extra + extra) for _, extra in variants]
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        dirs = list(pool.map(lambda j: figure.ensure_run(a.build, a.out, a.size, j[0], j[1], a.seed, a.offload)[0], jobs))
+        dirs = list(pool.map(lambda j: figure.ensure_run(a.build, a.out, a.size, j[0], j[1], a.seed, figure.offload_of(a))[0], jobs))
     summaries = []
     for d in dirs:
         with open(os.path.join(d, "summary.json")) as f:
@@ -306,7 +306,7 @@ def main(argv=None):
     ap.add_argument("--flow", choices=sorted(flows.FLOWS), default=None, help="flow to check (default: per check, see above)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1, help="runs at the same time")
-    ap.add_argument("--offload", choices=("cpu", "cuda"), default=None, help="new runs take the offload's resident step (the flow scripts' --offload)")
+    figure.add_offload_options(ap)
     ap.add_argument("--extra", default="", help="options added to every run, e.g. \"--L 4 --W 3 --H 8\"")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=os.path.join(SRC, "results", "sensitivity"))

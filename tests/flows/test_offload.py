@@ -15,7 +15,6 @@ import unittest
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(os.environ["SEGFORCE_SOURCE_DIR"], "python"))
 from resume_common import TINY, run, same_numbers, summary  # noqa: E402
 from segforce.offload import load_bed  # noqa: E402
 
