@@ -32,7 +32,9 @@ cmake --build "$BUILD_DIR" -j "$JOBS"
 case "$what" in
   main)
     out="results/main-linear-gravity-reduced"
-    "$BUILD_DIR/yade-segforce" -j "$JOBS" -n -x scripts/linear-gravity.py --size reduced --out "$out"
+    # the fast CPU path (the offload's resident step on the CPU cores): per layer it agrees with YADE's own engines
+    # within the statistical errors on this flow (README, "Large beds on a GPU"), at several times their speed
+    "$BUILD_DIR/yade-segforce" -j "$JOBS" -n -x scripts/linear-gravity.py --size reduced --offload cpu --out "$out"
     echo "segforce: main job done: $out/forces.png (plot), $out/summary.json, $out/profiles.csv";;
   test)
     ctest --test-dir "$BUILD_DIR" -j "$JOBS" --output-on-failure -LE "reduced|nightly";;

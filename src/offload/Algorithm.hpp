@@ -281,15 +281,17 @@ struct PairArrays {
 	double *       force[3], *torque1[3], *torque2[3], *normalF, *penetration; // results of the last step
 };
 
-// One step of candidate pair k: its history, force, normal force and penetration stored in p (torques are not:
-// the caller keeps or spreads them); false when the pair is not in contact after the step.
-SEGFORCE_HD bool pairStepStored(const ViscElConstants& c, double dt, const Grid& g, const SphereArrays& s, const PairArrays& p, int k,
-                                PairForces& f)
+// One step of candidate pair k between spheres of kinematics b1 (p.i[k]) and b2 (p.j[k]), b2 seen at shift2: its
+// history, force, normal force and penetration stored in p (torques are not: the caller keeps or spreads them); false
+// when the pair is not in contact after the step.
+SEGFORCE_HD bool pairStepOf(const ViscElConstants& c, double dt, const SphereKin& b1, const SphereKin& b2, const V3& shift2, const PairArrays& p,
+                            int k, PairForces& f)
 {
-	const int   i = p.i[k], j = p.j[k];
-	const bool  was = p.inContact[k] != 0;
+	const bool was = p.inContact[k] != 0;
+	// most candidates are apart: pairStep's own first test, before the pair's history is read (inContact[k] stays 0)
+	if (!was && staysApart(b1.pos, b1.radius, b2.pos, b2.radius, shift2)) return false;
 	PairHistory h   = { { p.shear[0][k], p.shear[1][k], p.shear[2][k] }, { p.normal[0][k], p.normal[1][k], p.normal[2][k] } };
-	const bool  now = pairStep(c, dt, sphereKin(s, i), sphereKin(s, j), shiftOf(g, s, i, j), was, h, f);
+	const bool  now = pairStep(c, dt, b1, b2, shift2, was, h, f);
 	p.inContact[k]  = now;
 	if (!now) return false;
 	for (int a = 0; a < 3; ++a) {
@@ -300,6 +302,14 @@ SEGFORCE_HD bool pairStepStored(const ViscElConstants& c, double dt, const Grid&
 	p.normalF[k]     = f.normalF;
 	p.penetration[k] = f.penetration;
 	return true;
+}
+
+// The same with the kinematics read from the sphere arrays.
+SEGFORCE_HD bool pairStepStored(const ViscElConstants& c, double dt, const Grid& g, const SphereArrays& s, const PairArrays& p, int k,
+                                PairForces& f)
+{
+	const int i = p.i[k], j = p.j[k];
+	return pairStepOf(c, dt, sphereKin(s, i), sphereKin(s, j), shiftOf(g, s, i, j), p, k, f);
 }
 
 // One step of pair k with its torques stored too, for gatherBody.

@@ -100,6 +100,14 @@ struct PairForces {
 	double penetration;      // [m]
 };
 
+// Whether a pair that was not in contact stays apart: YADE's fast distance check (interactionDetectionFactor 1), the
+// first test of pairStep, from the positions and radii alone (the CPU path runs it on a compact copy of them).
+SEGFORCE_HD bool staysApart(const V3& pos1, double r1, const V3& pos2, double r2, const V3& shift2)
+{
+	const double reach = r1 + r2;
+	return reach * reach - squaredNorm((pos2 + shift2) - pos1) < 0;
+}
+
 // One step of a candidate pair; b1 has the lower body id, shift2 is added to b2's position (YADE's cellDist
 // times the cell size). `wasInContact`: the pair was in contact at the previous step, `h` then holds that
 // contact's history. Returns whether the pair is in contact after this step (then `out` holds its forces).
@@ -107,11 +115,8 @@ struct PairForces {
 SEGFORCE_HD bool pairStep(const ViscElConstants& c, double dt, const SphereKin& b1, const SphereKin& b2, const V3& shift2,
                           bool wasInContact, PairHistory& h, PairForces& out)
 {
+	if (!wasInContact && staysApart(b1.pos, b1.radius, b2.pos, b2.radius, shift2)) return false; // not real yet
 	V3 normal = (b2.pos + shift2) - b1.pos;
-	if (!wasInContact) { // not real yet: YADE's fast distance check, interactionDetectionFactor = 1
-		const double reach = b1.radius + b2.radius;
-		if (reach * reach - squaredNorm(normal) < 0) return false;
-	}
 	const double norm = sqrt(squaredNorm(normal));
 	normal            = normal / norm;
 	const double pd   = b1.radius + b2.radius - norm;

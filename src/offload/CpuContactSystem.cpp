@@ -234,9 +234,7 @@ namespace {
 			if (!built_) return true;
 			const SphereArrays s     = spheres();
 			const int          cells = int(cellStart_.size()), nz = grid_.n[2];
-#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
-			for (int c = 0; c < cells; ++c)
-				ranges_[c] = cellDisplacement(s, order_.data(), cellStart_[c], cellEnd_[c], ref_.data(), n_);
+			displacementRanges(s);
 			slabs_.resize(nz);
 			for (int z = 0; z < nz; ++z)
 				slabs_[z] = slabDisplacement(grid_, ranges_.data(), z);
@@ -257,6 +255,39 @@ namespace {
 			return rebuild != 0;
 		}
 		std::vector<CellRange> slabs_, near_, pass_;
+
+		// ranges_[c] = the range of D over the members of build-time cell c (cellDisplacement's result), made in one
+		// sweep over the spheres in index order, which reads positions as they lie in memory instead of gathering them
+		// cell by cell; min and max are exact, so the order does not matter. With threads, each sweeps a block of
+		// spheres into its own ranges, merged after.
+		std::vector<int>       cellOfSphere_;
+		std::vector<CellRange> threadRanges_;
+		void displacementRanges(const SphereArrays& s)
+		{
+			const int cells = int(ranges_.size()), parts = par_ ? threads_ : 1;
+			threadRanges_.assign(std::size_t(parts) * cells, emptyRange());
+#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
+			for (int t = 0; t < parts; ++t) {
+				CellRange* r  = threadRanges_.data() + std::size_t(t) * cells;
+				const int  lo = int(long(n_) * t / parts), hi = int(long(n_) * (t + 1) / parts);
+				for (int i = lo; i < hi; ++i) {
+					CellRange&   c    = r[cellOfSphere_[i]];
+					const double d[3] = { s.x[i] - ref_[i], s.y[i] - ref_[n_ + i], s.z[i] - ref_[2 * n_ + i] };
+					c.empty           = 0;
+					for (int a = 0; a < 3; ++a) {
+						c.lo[a] = d[a] < c.lo[a] ? d[a] : c.lo[a];
+						c.hi[a] = d[a] > c.hi[a] ? d[a] : c.hi[a];
+					}
+				}
+			}
+#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
+			for (int c = 0; c < cells; ++c) {
+				CellRange u = emptyRange();
+				for (int t = 0; t < parts; ++t)
+					widen(u, threadRanges_[std::size_t(t) * cells + c]);
+				ranges_[c] = u;
+			}
+		}
 
 		// out[c] = union of in over the cells within 2 of c along every axis (periodic or clamped as the grid is).
 		void neighbourhood(const std::vector<CellRange>& in, std::vector<CellRange>& out)
@@ -322,7 +353,8 @@ namespace {
 			const int cells = grid_.n[0] * grid_.n[1] * grid_.n[2];
 
 			// bin the spheres: counting sort by cell, increasing index within a cell
-			std::vector<int> cellOfSphere(n_);
+			std::vector<int>& cellOfSphere = cellOfSphere_;
+			cellOfSphere.resize(n_);
 			cellStart_.assign(cells, 0), cellEnd_.assign(cells, 0);
 			for (int i = 0; i < n_; ++i)
 				++cellEnd_[cellOfSphere[i] = cellOf(grid_, s.x[i], s.y[i], s.z[i])];
@@ -418,6 +450,7 @@ namespace {
 			const double       dt = settings_.dt;
 			std::fill(f, f + 6 * std::size_t(n), 0.);
 			for (long k = 0; k < m; ++k) {
+				if (staysApartPacked(k)) continue;
 				PairForces r;
 				if (!pairStepStored(settings_.law, dt, grid_, s, p, int(k), r)) continue; // forces kept for contacts() (stress, diagnostics)
 				const int i = pairI_[k], j = pairJ_[k];
@@ -428,16 +461,40 @@ namespace {
 			}
 		}
 
+		// Positions and radii packed per sphere (x, y, z, r), copied from the state at each step: the distance test of
+		// the candidates, most of which are apart, then reads one cache line of each partner instead of four.
+		std::vector<double> packed_;
+		void pack()
+		{
+			packed_.resize(4 * std::size_t(n_));
+			const double* st = state_.data();
+#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
+			for (int q = 0; q < n_; ++q) {
+				double* e = packed_.data() + 4 * std::size_t(q);
+				e[0] = st[q], e[1] = st[n_ + q], e[2] = st[2 * n_ + q], e[3] = radius_[q];
+			}
+		}
+		// Candidate k was apart at the last step and still is (pairStepStored would return false at once, reading more).
+		bool staysApartPacked(long k) const
+		{
+			if (inContact_[k]) return false;
+			const double* a  = packed_.data() + 4 * std::size_t(pairI_[k]);
+			const double* b  = packed_.data() + 4 * std::size_t(pairJ_[k]);
+			const V3      pa = { a[0], a[1], a[2] }, pb = { b[0], b[1], b[2] };
+			return staysApart(pa, a[3], pb, b[3], shiftBetween(grid_, pa.x, pa.y, pa.z, pb.x, pb.y, pb.z));
+		}
+
 		void contactStep(double* f)
 		{
 			const SphereArrays s = spheres();
 			const PairArrays   p = pairs();
 			const long         m = long(pairJ_.size());
 			const double       dt = settings_.dt;
+			pack();
 			if (par_) {
 #pragma omp parallel for schedule(static) num_threads(threads_)
 				for (long k = 0; k < m; ++k)
-					pairKernelBody(settings_.law, dt, grid_, s, p, int(k));
+					if (!staysApartPacked(k)) pairKernelBody(settings_.law, dt, grid_, s, p, int(k));
 			} else
 				fusedPairs(f);
 			const int np = int(planes_.size());
@@ -490,11 +547,17 @@ namespace {
 			std::vector<double> sums;
 			if (hasLrf_) { // per-layer sums of z: chunk, group, total (kReduceChunk), as on the GPU
 				const int S = 2 * lrf_.nLayers, chunks = (n_ + kReduceChunk - 1) / kReduceChunk, groups = (chunks + kReduceGroup - 1) / kReduceGroup;
-				std::vector<double> partial(std::size_t(chunks) * S);
+				std::vector<double> partial(std::size_t(chunks) * S, 0.);
+				// one pass over each chunk: every slot's sum still adds its members in increasing index from 0, as
+				// layerChunkSum (one slot a call, the GPU's way) does, so the bits are the same
+				const int* layer = lrf_.layer.data();
+				const int* large = lrf_.large.data();
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
-				for (int c = 0; c < chunks; ++c)
-					for (int e = 0; e < S; ++e)
-						partial[std::size_t(c) * S + e] = layerChunkSum(n_, c, e, s.z, lrf_.layer.data(), lrf_.large.data());
+				for (int c = 0; c < chunks; ++c) {
+					double* part = partial.data() + std::size_t(c) * S;
+					for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q)
+						if (layer[q] >= 0 && 2 * layer[q] + large[q] < S) part[2 * layer[q] + large[q]] += s.z[q];
+				}
 				sums.assign(S, 0.);
 				for (int e = 0; e < S; ++e)
 					for (int g = 0; g < groups; ++g) {

@@ -4,5 +4,5 @@
 #if defined(__CUDACC__)
 #define SEGFORCE_HD __host__ __device__ __forceinline__
 #else
-#define SEGFORCE_HD inline
+#define SEGFORCE_HD inline __attribute__((always_inline)) // the per-element steps belong in their loops (a call per candidate pair cost ~40 %)
 #endif
