@@ -310,11 +310,12 @@ namespace {
 			}
 		}
 
-		// threads only where there is enough work: on a loaded machine idle OpenMP threads cost more than they give
+		// threads only where there is enough work: on a loaded machine idle OpenMP threads cost more than they give. At
+		// 4132 spheres two threads ran 1.5x one (benchmarks/cpu, 2026-12-17), so the reduced flows (~3.7 k) take them.
 		bool par_ = false;
 		void checkAndBuild()
 		{
-			par_ = threads_ > 1 && n_ > 4000;
+			par_ = threads_ > 1 && n_ > 2000;
 			const double t0 = seconds();
 			const bool   rebuild = needsRebuild();
 			const double t1 = seconds();

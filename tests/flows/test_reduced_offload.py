@@ -25,6 +25,11 @@ SRC = os.environ["SEGFORCE_SOURCE_DIR"]
 FLOW = sys.argv.pop(1) if len(sys.argv) > 1 else "linear-gravity"
 ROOT = os.environ.get("SEGFORCE_REDUCED_OUT", os.path.join(SRC, "results", "reduced-tests"))
 MAX_SIGMA, MAX_CHI2 = 4.0, 3.0
+# Options of both runs beyond --size reduced: a window past the flow's transient where the preset's is not. Flow (f) at
+# reduced size: the mean streamwise velocity settled at 1.45 s in one run and not within 2 s in another, while the
+# preset averages over 1-2 s; the comparison of 2026-12-17 in that window failed (chi^2 per value 4.4, and only 3-7
+# independent samples per layer: tau 14-29 of 100 samples), so (f) is compared over 2.5-5 s.
+WINDOW = {"wall-driven-gravity": ["--avg-start", "2.5", "--avg-end", "5"]}.get(FLOW, [])
 
 
 def run(out, *extra, shared=False):
@@ -69,15 +74,23 @@ def judged_layers(a, b):
 class OffloadAgainstYade(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.yade = run(os.path.join(ROOT, FLOW + "-1"), shared=True)
-        cls.cpu = run(os.path.join(ROOT, FLOW + "-1-offload-cpu"), "--offload", "cpu")
+        # a run with its own window has its own directory (test_reduced.py's run of the flow, if any, has the preset's window);
+        # the YADE run, the reference, is kept once finished
+        suffix = "-window" if WINDOW else ""
+        cls.yade = run(os.path.join(ROOT, FLOW + "-1" + suffix), *WINDOW, shared=True)
+        cls.cpu = run(os.path.join(ROOT, FLOW + "-1-offload-cpu" + suffix), "--offload", "cpu", *WINDOW)
 
     def test_same_flow_and_engines_carried(self):
         self.assertEqual(self.yade["particles"], self.cpu["particles"])
         self.assertEqual(len(self.yade["layers"]), len(self.cpu["layers"]))
         self.assertIn("OffloadEngine", self.cpu["engines"])
         self.assertNotIn("InteractionLoop", self.cpu["engines"])
-        self.assertAlmostEqual(self.yade["H"] / self.cpu["H"], 1, delta=0.01)  # the settled (or gap-staged) heights
+        # the height of the flowing bed: a lid's mean over the run where there is a lid (the settled top it starts from
+        # depends on when settling stopped: 15.75 and 15.42 d_l in the two runs of flow f of 2026-12-17, whose lids then
+        # flowed at 15.13 and 15.16 d_l), else the settled or gap-staged height
+        height = (lambda s: s["lid"]["mean_height"]) if self.yade.get("lid") else (lambda s: s["H"])
+        print("\nheights: YADE %.5f m, offload %.5f m" % (height(self.yade), height(self.cpu)))
+        self.assertAlmostEqual(height(self.yade) / height(self.cpu), 1, delta=0.01)
 
     def test_forces_agree_within_their_errors(self):
         rows = judged_layers(self.yade, self.cpu)
