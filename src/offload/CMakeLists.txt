@@ -16,6 +16,8 @@ set(SEGFORCE_EXACT_FP -ffp-contract=off -fno-fast-math)
 add_library(segforce_offload STATIC CpuContactSystem.cpp CudaLoader.cpp)
 target_include_directories(segforce_offload PUBLIC ${PROJECT_SOURCE_DIR}/src) # "offload/ContactSystem.hpp"
 target_compile_options(segforce_offload PRIVATE -Wall -Wextra ${SEGFORCE_EXACT_FP})
+# and in whatever includes its headers: the plugin's SmoothWall and OffloadEngine evaluate the shared lid law
+target_compile_options(segforce_offload INTERFACE ${SEGFORCE_EXACT_FP})
 target_compile_definitions(segforce_offload PRIVATE SEGFORCE_CUDA_LIBRARY_DEFAULT="${SEGFORCE_CUDA_LIBRARY}")
 target_link_libraries(segforce_offload PUBLIC OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
 set_target_properties(segforce_offload PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -311,7 +311,8 @@ namespace {
 		}
 
 		// threads only where there is enough work: on a loaded machine idle OpenMP threads cost more than they give. At
-		// 4132 spheres two threads ran 1.5x one (benchmarks/cpu, 2026-12-17), so the reduced flows (~3.7 k) take them.
+		// 4132 spheres two threads ran 1.5x one on a bed (benchmarks/cpu, 2026-12-17), but flow (a) at reduced size (3701)
+		// only 1.06x (3.44 against 3.24 M particle-steps/s): there the gather and the threads' start-ups eat the gain.
 		bool par_ = false;
 		void checkAndBuild()
 		{
@@ -556,8 +557,10 @@ namespace {
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 				for (int c = 0; c < chunks; ++c) {
 					double* part = partial.data() + std::size_t(c) * S;
-					for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q)
-						if (layer[q] >= 0 && 2 * layer[q] + large[q] < S) part[2 * layer[q] + large[q]] += s.z[q];
+					for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q) {
+						const int e = 2 * layer[q] + large[q]; // layerChunkSum's slot; it matches only 0 .. S-1
+						if (layer[q] >= 0 && e >= 0 && e < S) part[e] += s.z[q];
+					}
 				}
 				sums.assign(S, 0.);
 				for (int e = 0; e < S; ++e)
