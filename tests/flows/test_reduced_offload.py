@@ -12,7 +12,8 @@ Layers touching a wall are reported, not judged.
 
 Usage: test_reduced_offload.py <flow>; runs stay in $SEGFORCE_REDUCED_OUT/<flow>-1 (the YADE run, shared with
 test_reduced.py: a finished one is reused; CTest's RESOURCE_LOCK keeps the two tests from running it at once) and
-<flow>-1-offload-cpu; SEGFORCE_REDUCED_REUSE=1 also re-checks a finished offload run instead of re-running it."""
+<flow>-1-offload-cpu (a flow with its own WINDOW, below: <flow>-1-window and <flow>-1-offload-cpu-window, this test's
+alone); SEGFORCE_REDUCED_REUSE=1 also re-checks a finished offload run instead of re-running it."""
 import json
 import math
 import os
