@@ -13,8 +13,10 @@ import math
 import os
 import re
 import statistics
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -86,9 +88,10 @@ def main():
     threads = [int(t) for t in a.threads.split(",")]
     codes = a.codes.split(",")
     rates = {}
+    inputs = tempfile.mkdtemp(prefix="segforce-lammps-")  # the beds converted for LAMMPS: made again from the beds, not output
     for bed in a.beds:
         tag = os.path.splitext(os.path.basename(bed))[0]
-        data = os.path.join(a.out, tag + ".data")
+        data = os.path.join(inputs, tag + ".data")
         coeffs = lammps_data(bed, data)
         for rnd in range(a.rounds):
             for t in threads:
@@ -100,6 +103,7 @@ def main():
                         v = run_yade(bed, "resident" if code == "offload" else "plain", t, base + ".json", base + ".log")
                     rates.setdefault((tag, coeffs["n"], code, t), []).append(v)
                     print("%s %d spheres, %s, %d thread(s), round %d: %.3g M particle-steps/s" % (tag, coeffs["n"], code, t, rnd + 1, v / 1e6), flush=True)
+    shutil.rmtree(inputs)
     rows = ["| spheres | threads | " + " | ".join(codes) + " | offload / LAMMPS |", "|---" * (3 + len(codes)) + "|"]
     table = {}
     for (tag, n, code, t), v in rates.items():
