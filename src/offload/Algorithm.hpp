@@ -215,19 +215,23 @@ SEGFORCE_HD double relativeBound2(const CellRange& a, const CellRange& b)
 	return bound2;
 }
 
+// Widen r by the displacement D of sphere i since the build (ref: the positions then, 3n).
+SEGFORCE_HD void addDisplacement(CellRange& r, const SphereArrays& s, int i, const double* ref, int n)
+{
+	const double d[3] = { s.x[i] - ref[i], s.y[i] - ref[n + i], s.z[i] - ref[2 * n + i] };
+	r.empty           = 0;
+	for (int a = 0; a < 3; ++a) {
+		r.lo[a] = d[a] < r.lo[a] ? d[a] : r.lo[a];
+		r.hi[a] = d[a] > r.hi[a] ? d[a] : r.hi[a];
+	}
+}
+
 // Range of D over the members of one cell.
 SEGFORCE_HD CellRange cellDisplacement(const SphereArrays& s, const int* order, int begin, int end, const double* ref, int n)
 {
 	CellRange r = emptyRange();
-	r.empty     = begin >= end;
-	for (int k = begin; k < end; ++k) {
-		const int    i    = order[k];
-		const double d[3] = { s.x[i] - ref[i], s.y[i] - ref[n + i], s.z[i] - ref[2 * n + i] };
-		for (int a = 0; a < 3; ++a) {
-			r.lo[a] = d[a] < r.lo[a] ? d[a] : r.lo[a];
-			r.hi[a] = d[a] > r.hi[a] ? d[a] : r.hi[a];
-		}
-	}
+	for (int k = begin; k < end; ++k)
+		addDisplacement(r, s, order[k], ref, n);
 	return r;
 }
 

@@ -270,15 +270,8 @@ namespace {
 			for (int t = 0; t < parts; ++t) {
 				CellRange* r  = threadRanges_.data() + std::size_t(t) * cells;
 				const int  lo = int(long(n_) * t / parts), hi = int(long(n_) * (t + 1) / parts);
-				for (int i = lo; i < hi; ++i) {
-					CellRange&   c    = r[cellOfSphere_[i]];
-					const double d[3] = { s.x[i] - ref_[i], s.y[i] - ref_[n_ + i], s.z[i] - ref_[2 * n_ + i] };
-					c.empty           = 0;
-					for (int a = 0; a < 3; ++a) {
-						c.lo[a] = d[a] < c.lo[a] ? d[a] : c.lo[a];
-						c.hi[a] = d[a] > c.hi[a] ? d[a] : c.hi[a];
-					}
-				}
+				for (int i = lo; i < hi; ++i)
+					addDisplacement(r[cellOfSphere_[i]], s, i, ref_.data(), n_);
 			}
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int c = 0; c < cells; ++c) {
@@ -355,11 +348,10 @@ namespace {
 			const int cells = grid_.n[0] * grid_.n[1] * grid_.n[2];
 
 			// bin the spheres: counting sort by cell, increasing index within a cell
-			std::vector<int>& cellOfSphere = cellOfSphere_;
-			cellOfSphere.resize(n_);
+			cellOfSphere_.resize(n_);
 			cellStart_.assign(cells, 0), cellEnd_.assign(cells, 0);
 			for (int i = 0; i < n_; ++i)
-				++cellEnd_[cellOfSphere[i] = cellOf(grid_, s.x[i], s.y[i], s.z[i])];
+				++cellEnd_[cellOfSphere_[i] = cellOf(grid_, s.x[i], s.y[i], s.z[i])];
 			for (int c = 0, acc = 0; c < cells; ++c) {
 				cellStart_[c] = acc;
 				acc += cellEnd_[c];
@@ -367,7 +359,7 @@ namespace {
 			}
 			order_.assign(n_, 0);
 			for (int i = 0; i < n_; ++i)
-				order_[cellEnd_[cellOfSphere[i]]++] = i;
+				order_[cellEnd_[cellOfSphere_[i]]++] = i;
 			ranges_.assign(cells, CellRange {});
 			ref_.assign(state_.begin(), state_.begin() + 3 * std::size_t(n_));
 			for (auto* v : { &bx_, &by_, &bz_, &br_ })
@@ -558,8 +550,8 @@ namespace {
 				for (int c = 0; c < chunks; ++c) {
 					double* part = partial.data() + std::size_t(c) * S;
 					for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q) {
-						const int e = 2 * layer[q] + large[q]; // layerChunkSum's slot; it matches only 0 .. S-1
-						if (layer[q] >= 0 && e >= 0 && e < S) part[e] += s.z[q];
+						const int e = layerSlot(layer[q], large[q]); // layerChunkSum matches only slots 0 .. S-1
+						if (e >= 0 && e < S) part[e] += s.z[q];
 					}
 				}
 				sums.assign(S, 0.);

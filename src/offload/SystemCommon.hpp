@@ -106,13 +106,16 @@ SEGFORCE_HD PlaneSums planePart(bool touches, const V3& force, double mass)
 }
 SEGFORCE_HD bool touchesPlane(const PlaneWall& w, int touchesPlanes, int mask) { return touchesPlanes != 0 && (mask & w.mask) != 0; }
 
-// Sum over the spheres of chunk c of the z of those in slot (2 layer + large) of the restoring force.
+// A sphere's slot in the restoring force's sums, 2 layer + large, or -1 outside every layer.
+SEGFORCE_HD int layerSlot(int layer, int large) { return layer >= 0 ? 2 * layer + large : -1; }
+
+// Sum over the spheres of chunk c of the z of those in `slot` of the restoring force.
 SEGFORCE_HD double layerChunkSum(int n, int c, int slot, const double* z, const int* layer, const int* large)
 {
 	double    s   = 0;
 	const int end = (c + 1) * kReduceChunk < n ? (c + 1) * kReduceChunk : n;
 	for (int q = c * kReduceChunk; q < end; ++q)
-		if (layer[q] >= 0 && 2 * layer[q] + large[q] == slot) s += z[q];
+		if (layerSlot(layer[q], large[q]) == slot) s += z[q];
 	return s;
 }
 
