@@ -15,8 +15,9 @@ size. The sum rule is not a check here: it is an identity of the restoring force
 
 Errors. "Error bar" is what the paper draws: the standard deviation of a layer's force over the averaging window
 (column F_l_std). DEM-model agreement is judged in units of the combined bar sqrt(F_std^2 + sigma_model^2), as the
-paper's "within the range of uncertainty". Tests of a mean (slopes, drift) use its standard error: the column
-F_l_se when the summary carries one (the time-correlation-aware estimate), otherwise F_l_std/sqrt(n_samples).
+paper's "within the range of uncertainty". Tests of a mean (slopes, drift) use its standard error, segforce.stats'
+standard_error: the column F_l_sem where the run's own series gave one (correlation in time accounted for), else the
+looser F_l_std sqrt(F_l_tau/n_samples) (std/sqrt(n_samples) in a summary without F_l_tau).
 
 Figures are this project's numbering (validation/figure.py); PAPER_FIGURE maps them to the paper's.
 """
@@ -24,7 +25,7 @@ import math
 
 import numpy as np
 
-from segforce import flows
+from segforce import flows, stats
 from segforce.constants import G0, PHI
 
 PAPER_FIGURE = {"fig1": 1, "fig2": 4, "fig3": 5, "fig4": 6, "fig5": 7, "fig6": 8, "fig7": 9, "fig8": 10}
@@ -93,11 +94,7 @@ class RunData:
 
     def se(self, k):
         """Standard error of the layer means of column k (see the module's doc)."""
-        if self.has(k + "_se"):
-            return self.rows[k + "_se"]
-        n = self.col("n_samples")
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return self.col(k + "_std") / np.sqrt(np.where(n > 0, n, np.nan))
+        return stats.standard_error(self.col(k + "_sem"), self.col(k + "_std"), self.col(k + "_tau"), self.col("n_samples"))[0]
 
     def model_usable(self, sp):
         """Layers where the model from the measured profiles is finite and, where the summary flags it, in range."""

@@ -30,9 +30,10 @@ quadrature), bound = 0.05 |F_reference|:
     fail          d - 2 s > bound (the change exceeds the bound by more than twice its error)
     inconclusive  otherwise: the change exceeds the bound but not by more than its error allows; longer runs decide
 A check passes if every species and variant passes, fails if one fails, and is inconclusive otherwise.
-Errors: a layer's `F_l_se` if the run's summary has one (standard errors accounting for correlation in time);
-otherwise F_l_std / sqrt(n_samples), which treats the samples as independent and so understates the error. The
-interior mean's error combines its layers' as independent.
+Errors (segforce.stats): a layer's own standard error `F_l_sem` where the run's series gave one (correlation in time
+accounted for), otherwise the looser F_l_std sqrt(F_l_tau / n_samples). The interior mean's error is the run's own
+(summary.json's interior F_l_sem, from the per-sample interior means) where it has one, else its layers' combined as
+independent.
 """
 import argparse
 import concurrent.futures
@@ -49,7 +50,7 @@ sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.join(SRC, "python"))
 import figure  # noqa: E402
 
-from segforce import flows, model  # noqa: E402
+from segforce import flows, model, stats  # noqa: E402
 
 THRESHOLD = 0.05  # the paper's "less than 5 %"
 PROFILE_TOLERANCE = {"parabolic": 0.04}  # |u - u_imposed| / U a held profile stays within (the smoke tests' bounds)
@@ -81,17 +82,11 @@ def checks(flow, p):
 
 
 def layer_errors(layers, species):
-    """Per-layer error of F_species: the summary's standard error if it has one, else std/sqrt(n_samples)."""
-    out, how = [], "std/sqrt(n_samples)"
-    for l in layers:
-        se = l.get("F_%s_se" % species)
-        if se is not None:
-            out.append(se)
-            how = "the run's standard error F_%s_se" % species
-        else:
-            std, n = l.get("F_%s_std" % species), l.get("n_samples") or 0
-            out.append(std / math.sqrt(n) if std is not None and n > 0 else float("nan"))
-    return np.array(out, float), how
+    """Per-layer standard error of F_species (segforce.stats.standard_error: the run's own estimate, else the looser one from
+    std, tau and n_samples), and how many layers had their own."""
+    col = lambda k: [np.nan if l.get(k) is None else l[k] for l in layers]
+    se, own = stats.standard_error(col("F_%s_sem" % species), col("F_%s_std" % species), col("F_%s_tau" % species), col("n_samples"))
+    return se, "own standard error in %d of %d layers, else std sqrt(tau/n)" % (int(own.sum()), len(layers))
 
 
 def interior_mask(layers):
@@ -112,8 +107,14 @@ def run_stats(summary):
         out["F_" + sp] = list(F)
         out["F_%s_err" % sp] = list(err)
         out["mean_F_" + sp] = float(np.mean(F[inner])) if inner.any() else float("nan")
-        out["mean_F_%s_err" % sp] = float(np.sqrt(np.sum(err[inner] ** 2)) / n) if inner.any() else float("nan")
-        out["error_how"] = how
+        # the interior mean's own standard error (from the series of per-sample interior means, which carries the
+        # layers' correlation with each other) where the run has one, else its layers' combined as independent
+        own = (summary.get("interior") or {}).get("F_%s_sem" % sp)
+        if own is not None and math.isfinite(own):
+            out["mean_F_%s_err" % sp], out["error_how_" + sp] = float(own), "the run's own standard error of the interior mean"
+        else:
+            out["mean_F_%s_err" % sp] = float(np.sqrt(np.sum(err[inner] ** 2)) / n) if inner.any() else float("nan")
+            out["error_how_" + sp] = "interior layers' errors combined as independent (" + how + ")"
     return out
 
 
@@ -184,7 +185,7 @@ def analyse(check, flow, size, variants, reference, claim, kind, summaries):
             row["kv"] = float(extra[1])
         rows.append(row)
     result = {"check": check, "flow": flow, "size": size, "claim": claim, "reference": reference, "threshold": THRESHOLD,
-              "error_how": ref["error_how"], "rows": rows}
+              "error_how": "F_l: %s; F_s: %s" % (ref["error_how_l"], ref["error_how_s"]), "rows": rows}
     if kind == "kv":
         tol = PROFILE_TOLERANCE.get(flow, PROFILE_TOLERANCE_DEFAULT)
         held = {r["kv"]: r["profile_deviation"] <= tol for r in rows}

@@ -262,3 +262,21 @@ def profile_mean_series(series_values, layers):
     if a.size == 0:
         return np.zeros(0)
     return a.mean(axis=0)
+
+
+def standard_error(sem, std, tau, n):
+    """The standard error of a time average from what summary.json keeps of its series (a layer's F_x_sem, F_x_std,
+    F_x_tau and n_samples; scalars or arrays, NaN for a missing value). Returns (se, own), arrays:
+      own = True   sem, mean_error's own estimate, where it gave one;
+      own = False  where it refused (too few independent samples, a drift): std sqrt(max(tau, 1)/n) with the tau it
+                   measured, a looser estimate (on AR(1) series of 100 samples and tau 9, refused 92 % of the time: right
+                   on average, +-40 % from series to series, low once tau nears the window: tests/stats); without a tau
+                   (a summary from before the series were kept), std/sqrt(n), which counts correlated samples as
+                   independent and so understates the error.
+    se is NaN where there is neither sem nor std and n > 0."""
+    sem, std, tau, n = (np.asarray(v, dtype=float) for v in (sem, std, tau, n))
+    own = np.isfinite(sem)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.where(np.isfinite(tau), np.maximum(tau, 1.0), 1.0)
+        floor = std * np.sqrt(corr / np.where(n > 0, n, np.nan))
+    return np.where(own, sem, floor), own

@@ -7,7 +7,7 @@ samples of one flow: each interior layer's F_l and F_s must agree within their c
 beyond 4 sigma, and chi^2 per value below 3 (for 8 values a chance failure below 1 in 300). A layer's standard error
 is segforce.stats' from the run's own series; where stats gives none because the reduced window holds fewer than its
 20 independent samples (100 samples, correlated over 7-15 of them at reduced size), std sqrt(tau/n) with the tau it
-measured (marked '~': looser, and tau is then a lower bound, so such layers can only fail more easily, not less).
+measured (segforce.stats.standard_error; marked '~': looser, right on average but +-40 % from run to run, tests/stats).
 Layers touching a wall are reported, not judged.
 
 Usage: test_reduced_offload.py <flow>; runs stay in $SEGFORCE_REDUCED_OUT/<flow>-1 (the YADE run, shared with
@@ -50,13 +50,10 @@ def run(out, *extra, shared=False):
 
 def standard_error(layer, sp):
     """(SE of the layer's F_sp, whether it is stats' own) or (None, False) where neither estimate exists."""
-    se = layer["F_%s_sem" % sp]
-    if se is not None and math.isfinite(se):
-        return se, True
-    std, tau, n = layer["F_%s_std" % sp], layer["F_%s_tau" % sp], layer["n_samples"]
-    if None in (std, tau, n) or not (math.isfinite(std) and math.isfinite(tau) and n > 1):
-        return None, False
-    return std * math.sqrt(max(tau, 1.0) / n), False
+    from segforce import stats
+    v = lambda k: math.nan if layer.get(k) is None else layer[k]
+    se, own = stats.standard_error(v("F_%s_sem" % sp), v("F_%s_std" % sp), v("F_%s_tau" % sp), v("n_samples"))
+    return (float(se), bool(own)) if math.isfinite(se) else (None, False)
 
 
 def judged_layers(a, b):

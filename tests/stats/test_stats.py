@@ -206,6 +206,33 @@ class Refusals(unittest.TestCase):
             stats.mean_error(np.zeros((3, 40)))
 
 
+class SummaryStandardError(unittest.TestCase):
+    """stats.standard_error, what the validation reads from summary.json: the run's own SE where it has one, else a
+    looser estimate from the measured tau, right on average where std/sqrt(n) is 3x too small."""
+
+    def test_the_floor_of_refused_series(self):
+        # AR(1) a = 0.8 (tau = 9) over 100 samples: ~11 independent ones, so mean_error refuses; the estimate from its
+        # tau scatters by ~40 % from series to series but is right on average, where std/sqrt(n) is 1/3 of the exact SE
+        rng = np.random.default_rng(5)
+        X = ar1(0.8, 100, 300, rng)
+        est = [stats.mean_error(x) for x in X]
+        self.assertGreater(np.mean([not e.reliable for e in est]), 0.9)
+        se, own = stats.standard_error([e.sem for e in est], [e.std for e in est], [e.tau for e in est], [e.n for e in est])
+        exact = exact_se(0.8, 100)
+        naive = np.array([e.std for e in est]) / 10
+        self.assertTrue((se[~own] >= naive[~own] - 1e-15).all())  # never below the naive one
+        ratio, naive_ratio = np.mean(se[~own]) / exact, np.mean(naive) / exact  # sd of the mean ratio ~0.025 over 300 seeds
+        self.assertTrue(0.8 < ratio < 1.2, ratio)
+        self.assertLess(naive_ratio, 0.45)
+
+    def test_own_estimate_taken_where_given(self):
+        se, own = stats.standard_error([0.1, np.nan, np.nan, np.nan], [1, 1, 1, np.nan], [3, 4, np.nan, 2], [100, 100, 100, 100])
+        np.testing.assert_allclose(se[:3], [0.1, 0.2, 0.1])  # own; 1 sqrt(4/100); no tau: 1/sqrt(100)
+        self.assertTrue(np.isnan(se[3]))
+        self.assertEqual(list(own), [True, False, False, False])
+        self.assertEqual(float(stats.standard_error(np.nan, 1.0, 0.5, 25)[0]), 0.2)  # tau below 1 counts as 1
+
+
 class Pieces(unittest.TestCase):
     def test_autocorrelation_is_the_direct_sum(self):
         x = np.random.default_rng(7).standard_normal(37)
