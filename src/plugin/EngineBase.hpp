@@ -2,9 +2,10 @@
 // a class name YADE's ClassFactory knows, Python attributes (keyword constructor, dict(), updateAttrs,
 // pickling) and validation when the attributes are set through the constructor.
 //
-// Attributes are written once per engine, in a table (the way YADE's own classes declare theirs):
-//     #define MY_ENGINE_ATTRIBUTES(A) \
-//         A(double, k, 100, "N/m", "Spring constant, >= 0.") \
+// Attributes are written once per engine, in a table (the way YADE's own classes declare theirs; the macro's
+// continuation backslashes are left out of this comment):
+//     #define MY_ENGINE_ATTRIBUTES(A)
+//         A(double, k, 100, "N/m", "Spring constant, >= 0.")
 //         A(int, mask, -1, "", "Spheres take part if groupMask & mask.")
 //     class MyEngine : public EngineBase<MyEngine> { public: SEGFORCE_ATTRIBUTES(MyEngine, MY_ENGINE_ATTRIBUTES) ... };
 // One row is (type, name, default, unit, doc); SEGFORCE_ATTRIBUTES makes from the table the members with their
