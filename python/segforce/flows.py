@@ -474,3 +474,19 @@ def _validate_numerics(p, need):
         need(kv * dt / m_s <= 1, "k_v = %g kg/s is too stiff for dt = %.3g s: the stabilizer would overshoot the imposed velocity of "
              "the lightest small sphere each step (k_v dt/m = %.2f > 1); lower k_v below %.3g kg/s or dt below %.3g s"
              % (kv, dt, kv * dt / m_s, m_s / dt, m_s / kv))
+
+
+def escape_bounds(p, H, cell_height, lid_height, wall_layer):
+    """(floor, ceiling) [m]: the heights between which every sphere's centre must stay, or the run has broken (a sphere
+    through a wall). H: the bed's height [m]; cell_height: the periodic cell's z edge [m]; lid_height: where the lid is
+    now [m] (None without a lid); wall_layer: the rough wall's thickness [d_l]. Below a rough base by more than its
+    thickness, or a flat one by d_l, is through it; above a lid by d_l, or a fixed top wall, is through it. A free
+    surface has no wall above: spheres kicked out of a fast chute flow rise as high as their speed takes them (one rose
+    from a 15 d_l bed to 3.5 H at 8 s in flow h), so only the periodic image of the base bounds them: YADE's cell is
+    periodic in z too, and a sphere within 2 d_l of the image would meet it."""
+    floor = -wall_layer * p.d_l if p.spec.walls == "rough" else -p.d_l
+    if lid_height is not None:
+        return floor, lid_height + p.d_l
+    if p.spec.top == "free":
+        return floor, cell_height + floor - 2 * p.d_l
+    return floor, H + 2 * wall_layer * p.d_l + p.d_l

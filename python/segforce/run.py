@@ -274,11 +274,7 @@ class Run:
         bound = 50 * max(p.U, math.sqrt(G0 * p.height), 1.0)
         if vmax > bound:
             raise RunFailed("a sphere moves at %.3g m/s > %.3g m/s at t = %.5f s: the run is unstable" % (vmax, bound, O.time))
-        floor = -scene.WALL_LAYER * p.d_l if p.spec.walls == "rough" else -p.d_l
-        ceiling = (3 if p.spec.top == "free" else 1) * b.H + 2 * scene.WALL_LAYER * p.d_l + p.d_l
-        lid = self.lid_height()
-        if lid is not None:
-            ceiling = lid + p.d_l
+        floor, ceiling = flows.escape_bounds(p, b.H, O.cell.size[2], self.lid_height(), scene.WALL_LAYER)
         out = (pos[:, 2] < floor) | (pos[:, 2] > ceiling)
         if out.any():
             i = int(np.argmax(out))

@@ -11,6 +11,23 @@ LAUNCHER = os.path.join(os.environ["SEGFORCE_BUILD_DIR"], "yade-segforce")
 SCRIPTS = os.path.join(os.environ["SEGFORCE_SOURCE_DIR"], "scripts")
 
 
+class EscapeBounds(unittest.TestCase):
+    """Where a sphere counts as escaped (run.py's health check): through a wall or the lid, never for rising above a
+    free surface short of the base's periodic image."""
+
+    def test_walls_lid_and_free_surface(self):
+        chute, _ = make_params("inclined-chute", ["--size", "reduced"])
+        H, Lz, wall = chute.height, 5.5 * chute.height, 2.5
+        floor, ceiling = flows.escape_bounds(chute, H, Lz, None, wall)
+        self.assertAlmostEqual(floor, -wall * chute.d_l)
+        self.assertAlmostEqual(ceiling, Lz - (wall + 2) * chute.d_l)
+        self.assertGreater(ceiling, 3.5 * H)  # the height a sphere of flow (h) reached at 8 s, 2026-12-17
+        lid, _ = make_params("linear-gravity", ["--size", "reduced"])
+        self.assertAlmostEqual(flows.escape_bounds(lid, lid.height, Lz, 1.02 * lid.height, wall)[1], 1.02 * lid.height + lid.d_l)
+        gap, _ = make_params("exponential", ["--size", "reduced"])
+        self.assertAlmostEqual(flows.escape_bounds(gap, gap.height, Lz, None, wall)[1], gap.height + (2 * wall + 1) * gap.d_l)
+
+
 class Presets(unittest.TestCase):
     def test_paper_defaults(self):
         p, _ = make_params("linear-gravity", [])
