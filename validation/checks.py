@@ -17,7 +17,8 @@ Errors. "Error bar" is what the paper draws: the standard deviation of a layer's
 (column F_l_std). DEM-model agreement is judged in units of the combined bar sqrt(F_std^2 + sigma_model^2), as the
 paper's "within the range of uncertainty". Tests of a mean (slopes, drift) use its standard error, segforce.stats'
 standard_error: the column F_l_sem where the run's own series gave one (correlation in time accounted for), else the
-looser F_l_std sqrt(F_l_tau/n_samples) (std/sqrt(n_samples) in a summary without F_l_tau).
+looser F_l_std sqrt(F_l_tau/n_samples), none where neither exists (std/sqrt(n_samples) in a summary without any
+F_l_tau).
 
 Figures are this project's numbering (validation/figure.py); PAPER_FIGURE maps them to the paper's.
 """
@@ -94,7 +95,7 @@ class RunData:
 
     def se(self, k):
         """Standard error of the layer means of column k (see the module's doc)."""
-        return stats.standard_error(self.col(k + "_sem"), self.col(k + "_std"), self.col(k + "_tau"), self.col("n_samples"))[0]
+        return stats.layer_standard_errors(self.s["layers"], k)[0]
 
     def model_usable(self, sp):
         """Layers where the model from the measured profiles is finite and, where the summary flags it, in range."""
@@ -587,7 +588,7 @@ def run_metrics(run):
     n = int(sel.sum())
     for sp in ("l", "s"):
         se = run.se("F_" + sp)[sel]
-        out["interior_F_" + sp] = (float(np.mean(r["F_" + sp][sel])), float(np.sqrt(np.nansum(se ** 2)) / n))
+        out["interior_F_" + sp] = (float(np.mean(r["F_" + sp][sel])), float(np.sqrt(np.sum(se ** 2)) / n))  # NaN if a layer has none: not compared
         m = run.col("model_F_" + sp)[sel]
         if np.isfinite(m).any():
             msd = run.col("model_F_%s_sigma" % sp)[sel]

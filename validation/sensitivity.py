@@ -84,9 +84,9 @@ def checks(flow, p):
 def layer_errors(layers, species):
     """Per-layer standard error of F_species (segforce.stats.standard_error: the run's own estimate, else the looser one from
     std, tau and n_samples), and how many layers had their own."""
-    col = lambda k: [np.nan if l.get(k) is None else l[k] for l in layers]
-    se, own = stats.standard_error(col("F_%s_sem" % species), col("F_%s_std" % species), col("F_%s_tau" % species), col("n_samples"))
-    return se, "own standard error in %d of %d layers, else std sqrt(tau/n)" % (int(own.sum()), len(layers))
+    se, own = stats.layer_standard_errors(layers, "F_" + species)
+    return se, "own standard error in %d of %d layers, std sqrt(tau/n) in %d, none in %d" % (
+        int(own.sum()), len(layers), int((~own & np.isfinite(se)).sum()), int(np.isnan(se).sum()))
 
 
 def interior_mask(layers):
@@ -161,11 +161,11 @@ def profile_deviation(summary):
 
 def analyse(check, flow, size, variants, reference, claim, kind, summaries):
     """The check's result: rows per variant and the verdict."""
-    stats = {label: run_stats(s) for (label, _), s in zip(variants, summaries)}
-    ref = stats[reference]
+    by_label = {label: run_stats(s) for (label, _), s in zip(variants, summaries)}
+    ref = by_label[reference]
     rows, verdicts = [], []
     for (label, extra), s in zip(variants, summaries):
-        st = stats[label]
+        st = by_label[label]
         # each run's own layers: two runs of a lid flow can hold different counts (a top layer that one lid reaches)
         row = {"variant": label, "options": " ".join(extra), "run": s.get("_dir"), "interior_layers": st["interior_layers"], "z_over_H": st["z_over_H"],
                "wall_time_s": s.get("wall_time_s"), "steady": (s.get("steady") or {}).get("averaging_before_steady") is False}

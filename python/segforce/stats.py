@@ -270,13 +270,20 @@ def standard_error(sem, std, tau, n):
       own = True   sem, mean_error's own estimate, where it gave one;
       own = False  where it refused (too few independent samples, a drift): std sqrt(max(tau, 1)/n) with the tau it
                    measured, a looser estimate (on AR(1) series of 100 samples and tau 9, refused 92 % of the time: right
-                   on average, +-40 % from series to series, low once tau nears the window: tests/stats); without a tau
-                   (a summary from before the series were kept), std/sqrt(n), which counts correlated samples as
-                   independent and so understates the error.
-    se is NaN where there is neither sem nor std and n > 0."""
+                   on average, +-40 % from series to series, low once tau nears the window: tests/stats).
+    se is NaN where neither exists (no sem and no tau: a series with gaps or under 20 samples, or none recorded; or no
+    std, or n <= 0): such a value has no error to judge it by."""
     sem, std, tau, n = (np.asarray(v, dtype=float) for v in (sem, std, tau, n))
     own = np.isfinite(sem)
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = np.where(np.isfinite(tau), np.maximum(tau, 1.0), 1.0)
-        floor = std * np.sqrt(corr / np.where(n > 0, n, np.nan))
-    return np.where(own, sem, floor), own
+        loose = std * np.sqrt(np.maximum(tau, 1.0) / np.where(n > 0, n, np.nan))
+    return np.where(own, sem, loose), own
+
+
+def layer_standard_errors(layers, name):
+    """standard_error of column `name` ('F_l', 'F_s') over summary.json's layers (dicts, None for a missing value).
+    A summary with no `name`_tau at all (written before the series were kept, or a synthetic one) counts its samples
+    as independent (tau = 1: std/sqrt(n), which understates the error of correlated samples)."""
+    col = lambda k: np.array([np.nan if l.get(k) is None else float(l[k]) for l in layers], dtype=float)
+    tau = col(name + "_tau") if any(name + "_tau" in l for l in layers) else np.ones(len(layers))
+    return standard_error(col(name + "_sem"), col(name + "_std"), tau, col("n_samples"))

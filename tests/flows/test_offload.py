@@ -41,6 +41,17 @@ class Offload(unittest.TestCase):
         self.assertEqual(rc, 0, log[-3000:])
         same_numbers(self, self.ref, summary(part))
 
+    def test_the_machine_speed_does_not_change_a_resident_run(self):
+        # progress every 0.02 s of wall time used to cut the run into chunks sized by the measured speed, and where the
+        # resident blocks were cut changed the numbers; now only simulated-time events cut it (sparse restart points
+        # here, so that the old chunks would have fallen between them)
+        out = {}
+        for every in ("0.02", "1000"):
+            out[every] = os.path.join(self.tmp.name, "progress-" + every)
+            rc, log = run(*TINY, "--offload", "cpu", "--restart-every", "0.02", "--progress-every", every, "--out", out[every])
+            self.assertEqual(rc, 0, log[-3000:])
+        same_numbers(self, summary(out["0.02"]), summary(out["1000"]))
+
     def test_contacts_only_mode_runs_the_flow(self):
         out = os.path.join(self.tmp.name, "contacts")
         rc, log = run(*TINY, "--offload", "cpu", "--offload-mode", "contacts", "--out", out)

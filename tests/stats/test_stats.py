@@ -227,10 +227,20 @@ class SummaryStandardError(unittest.TestCase):
 
     def test_own_estimate_taken_where_given(self):
         se, own = stats.standard_error([0.1, np.nan, np.nan, np.nan], [1, 1, 1, np.nan], [3, 4, np.nan, 2], [100, 100, 100, 100])
-        np.testing.assert_allclose(se[:3], [0.1, 0.2, 0.1])  # own; 1 sqrt(4/100); no tau: 1/sqrt(100)
-        self.assertTrue(np.isnan(se[3]))
+        np.testing.assert_allclose(se[:2], [0.1, 0.2])  # own; 1 sqrt(4/100)
+        self.assertTrue(np.isnan(se[2]) and np.isnan(se[3]))  # no sem and no tau; no std
         self.assertEqual(list(own), [True, False, False, False])
         self.assertEqual(float(stats.standard_error(np.nan, 1.0, 0.5, 25)[0]), 0.2)  # tau below 1 counts as 1
+
+    def test_summary_layers(self):
+        # a current summary: own, from tau, none (a layer whose series was refused without a tau); an old one: std/sqrt(n)
+        new = [{"F_l_sem": 0.1, "F_l_std": 1.0, "F_l_tau": 2.0, "n_samples": 100}, {"F_l_sem": None, "F_l_std": 1.0, "F_l_tau": 4.0, "n_samples": 100},
+               {"F_l_sem": None, "F_l_std": 1.0, "F_l_tau": None, "n_samples": 10}]
+        se, own = stats.layer_standard_errors(new, "F_l")
+        np.testing.assert_allclose(se[:2], [0.1, 0.2])
+        self.assertTrue(np.isnan(se[2]))
+        old = [{"F_l_std": 1.0, "n_samples": 100}, {"F_l_std": 2.0, "n_samples": 25}]
+        np.testing.assert_allclose(stats.layer_standard_errors(old, "F_l")[0], [0.1, 0.4])
 
 
 class Pieces(unittest.TestCase):
