@@ -48,25 +48,19 @@ def run(out, *extra, shared=False):
         return json.load(fh)
 
 
-def standard_error(layer, sp):
-    """(SE of the layer's F_sp, whether it is stats' own) or (None, False) where neither estimate exists."""
-    from segforce import stats
-    v = lambda k: math.nan if layer.get(k) is None else layer[k]
-    se, own = stats.standard_error(v("F_%s_sem" % sp), v("F_%s_std" % sp), v("F_%s_tau" % sp), v("n_samples"))
-    return (float(se), bool(own)) if math.isfinite(se) else (None, False)
-
-
 def judged_layers(a, b):
-    """(layer, species, F_a, se_a, F_b, se_b, both stats' own) of the interior layers."""
+    """(layer, species, F_a, se_a, F_b, se_b, both stats' own) of the interior layers (segforce.stats' errors; a layer
+    without one in either run is left out)."""
+    from segforce import stats
     out = []
-    for k, (la, lb) in enumerate(zip(a["layers"], b["layers"])):
-        if la["touches_wall"] or lb["touches_wall"]:
-            continue
-        for sp in ("l", "s"):
-            (ea, oa), (eb, ob) = standard_error(la, sp), standard_error(lb, sp)
-            if ea is not None and eb is not None and la["F_" + sp] is not None and lb["F_" + sp] is not None:
-                out.append((k, sp, la["F_" + sp], ea, lb["F_" + sp], eb, oa and ob))
-    return out
+    for sp in ("l", "s"):
+        (ea, oa), (eb, ob) = stats.layer_standard_errors(a["layers"], "F_" + sp), stats.layer_standard_errors(b["layers"], "F_" + sp)
+        for k, (la, lb) in enumerate(zip(a["layers"], b["layers"])):
+            if la["touches_wall"] or lb["touches_wall"] or la["F_" + sp] is None or lb["F_" + sp] is None:
+                continue
+            if math.isfinite(ea[k]) and math.isfinite(eb[k]):
+                out.append((k, sp, la["F_" + sp], float(ea[k]), lb["F_" + sp], float(eb[k]), bool(oa[k] and ob[k])))
+    return sorted(out)
 
 
 class OffloadAgainstYade(unittest.TestCase):
