@@ -258,7 +258,9 @@ def plot(result, path):
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, r in enumerate(result["rows"]):
         for ax, sp in zip(axes[:2], ("l", "s")):
-            ax.errorbar(r["layers_F_" + sp], np.array(r["z_over_H"]) + 0.01 * (i - len(result["rows"]) / 2), xerr=r["layers_F_%s_err" % sp], fmt="o-",
+            err = np.array(r["layers_F_%s_err" % sp], float)  # None (no estimate) reads as NaN: no bar there
+            ax.errorbar(r["layers_F_" + sp], np.array(r["z_over_H"]) + 0.01 * (i - len(result["rows"]) / 2),
+                        xerr=err if np.isfinite(err).any() else None, fmt="o-",
                         ms=4, lw=1, capsize=2, color=colours[i % len(colours)], label=r["variant"])
     for ax, sp in zip(axes[:2], ("l", "s")):
         ax.set_xlabel(r"$\hat F_%s$" % sp)

@@ -15,7 +15,7 @@ SRC = os.environ["SEGFORCE_SOURCE_DIR"]
 sys.path.insert(0, os.path.join(SRC, "validation"))
 import sensitivity  # noqa: E402
 
-TINY = "--L 4 --W 3 --H 8 --avg-start 0.01 --avg-end 0.04 --sample 0.005 --restart-every 1e9"
+TINY = "--L 4 --W 3 --H 8 --avg-start 0.01 --avg-end 0.04 --sample 0.001 --restart-every 1e9"  # 30 samples: enough for an error
 
 
 class Verdict(unittest.TestCase):
@@ -72,6 +72,25 @@ class LayerCounts(unittest.TestCase):
         self.assertEqual([len(r["z_over_H"]) for r in res["rows"]], [7, 6])
         self.assertEqual(res["verdict"], "pass")  # the same interior layers
         self.assertEqual(len(sensitivity.table_text(res).splitlines()[-2].split(";")), 6)
+        with tempfile.TemporaryDirectory() as out:
+            sensitivity.write(res, out)
+            self.assertGreater(os.path.getsize(os.path.join(out, "reassign.png")), 5000)
+
+
+class TooFewSamples(unittest.TestCase):
+    def test_runs_without_error_estimates_give_a_plot_and_no_verdict(self):
+        """Runs too short for an error (stats gave no sem and no tau: the summary says why) have no error bars, and the
+        check says inconclusive instead of judging a difference it cannot weigh (the plot once crashed on them)."""
+        p = sensitivity.flows.make_params("linear-gravity", ["--size", "reduced"])[0]
+        _, reference, variants, claim, kind = sensitivity.checks("linear-gravity", p)["reassign"]
+        runs = [made_up_run("linear-gravity", 0.02, 0.0), made_up_run("linear-gravity", 0.02, 0.0)]
+        runs[1]["layers"] = [dict(l, F_l=l["F_l"] + 1.0) for l in runs[1]["layers"]]  # far apart, yet no error to weigh it
+        for r in runs:
+            for l in r["layers"]:
+                l.update(F_l_sem=None, F_s_sem=None, F_l_tau=None, F_s_tau=None)
+        res = sensitivity.analyse("reassign", "linear-gravity", "reduced", variants, reference, claim, kind, runs)
+        self.assertTrue(all(math.isnan(e) for e in res["rows"][0]["layers_F_l_err"]))
+        self.assertEqual(res["verdict"], "inconclusive")
         with tempfile.TemporaryDirectory() as out:
             sensitivity.write(res, out)
             self.assertGreater(os.path.getsize(os.path.join(out, "reassign.png")), 5000)
