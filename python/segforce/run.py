@@ -319,12 +319,10 @@ class Run:
             # those not reached yet: an event is met at its nearest step (halfway between two: the later one)
             targets = [x for x in targets if x >= O.time + 0.5 * dt]
             # to the step nearest the next event, where LayerRestoringForce (and the sampler) act on it: a stop there, or
-            # a progress chunk that happens to end there, gives the same run. The resident offload goes from event to
-            # event, never in chunks sized by the measured speed: its runs depend on where its blocks of sub-steps are
-            # cut (found 2026-12-17: smoke flow a with progress every 0.2 s gave F_l 1.175 and 0.957 in two runs, every
-            # 1000 s 1.404 twice), so they must be cut at simulated times only
+            # a progress chunk that happens to end there, gives the same run (both paths: YADE's, and the resident
+            # offload whose blocks of sub-steps may be cut anywhere between events; tests/flows/test_offload.py)
             n = int(math.floor((min(targets) - O.time) / dt + 0.5))
-            n = max(1, n if p.resident else min(chunk, n))
+            n = max(1, min(chunk, n))
             offload.run_steps(n)
             wall_top = _engine("wallTop")
             if wall_top is not None and -0.5 * dt < O.time - p.avg_start <= 0.5 * dt:

@@ -135,7 +135,7 @@ class Series:
         if time < self.next_time - 0.5 * dt:
             return False
         v = values()
-        self.t.append(float(time))
+        self.t.append(round(time / dt) * dt)  # the step's own time: O.time sums block lengths, whose rounding depends on the cuts
         for n in self.names:
             self.values[n].append(float(v[n]))
         self.k = max(self.k + 1, int(math.floor((time + 0.5 * dt) / self.period)) + 1)

@@ -63,15 +63,19 @@ SEGFORCE_HD double restoringForce(double k, const double* sums, const int* nLarg
 }
 
 // Linear interpolation in a uniform table of n nodes at z0 + (first + i) dz, held constant beyond its ends. The
-// position is taken from the base z0 (an integer offset subtracts exactly), so that the same node values give the
-// same bits whatever range the table spans.
+// position is measured from the base z0 in node spacings, t = (z - z0)/dz, and split there into its node floor(t)
+// and weight t - floor(t) (both exact) before the table's offset `first` is taken off, in integers: the same node
+// values then give the same bits whatever range the table spans. (Subtracting `first` from t itself rounds whenever
+// the difference falls into another binade: a table rebuilt over a bed that rose by a node, as the offload's
+// resident mode does per block, gave other bits, and runs cut into blocks differently drifted apart.)
 SEGFORCE_HD double tableAt(const double* v, int n, double z0, int first, double dz, double z)
 {
-	const double s = (z - z0) / dz - first;
-	if (!(s > 0)) return v[0];
-	if (s >= n - 1) return v[n - 1];
-	const int    a = int(s);
-	const double w = s - a;
+	const double t    = (z - z0) / dz;
+	const double node = floor(t);
+	if (!(node >= first)) return v[0]; // below the table (or z not finite)
+	if (node >= double(first) + (n - 1)) return v[n - 1];
+	const int    a = int(node - first); // small integers: exact
+	const double w = t - node;
 	return v[a] + w * (v[a + 1] - v[a]);
 }
 

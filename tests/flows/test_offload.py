@@ -42,9 +42,10 @@ class Offload(unittest.TestCase):
         same_numbers(self, self.ref, summary(part))
 
     def test_the_machine_speed_does_not_change_a_resident_run(self):
-        # progress every 0.02 s of wall time used to cut the run into chunks sized by the measured speed, and where the
-        # resident blocks were cut changed the numbers; now only simulated-time events cut it (sparse restart points
-        # here, so that the old chunks would have fallen between them)
+        # progress every 0.02 s of wall time cuts the run into chunks sized by the measured speed, between the
+        # simulated-time events (sparse restart points here, so that chunks fall between them); the resident
+        # blocks cut there once gave other numbers (the stabilizer's table, rebuilt per block, interpolated with
+        # bits that depended on its range: tests/offload Fields.StabilizerTableGivesTheSameBitsWhateverRangeItSpans)
         out = {}
         for every in ("0.02", "1000"):
             out[every] = os.path.join(self.tmp.name, "progress-" + every)

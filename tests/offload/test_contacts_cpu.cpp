@@ -552,6 +552,35 @@ TEST(Fields, RestoringForcesCancelPerLayerAndStabilizerPulls)
 		EXPECT_NEAR(sumZ[l], 0, 1e-12 * scale[l] + 1e-18);
 }
 
+// The stabilizer's table is rebuilt per block over the bed's z range (OffloadEngine::setFields): a table over another
+// range, with the same nodes, must give the same bits at every height, or runs cut into blocks differently drift apart.
+TEST(Fields, StabilizerTableGivesTheSameBitsWhateverRangeItSpans)
+{
+	const double z0 = 0.0, dz = 0.0375 / 8192; // flow (a)'s smoke bed: H/8192 from the floor
+	auto         u  = [&](long node) { return 3.29 * double(node) * dz / 0.0375 + 1e-3 * std::sin(double(node)); }; // any node values
+	std::vector<double> wide, narrow;
+	const int firstWide = -3000, firstNarrow = 1013; // nodes first, first + 1, ... from the base
+	for (long i = 0; i < 20000; ++i)
+		wide.push_back(u(firstWide + i));
+	for (long i = 0; i < 9000; ++i)
+		narrow.push_back(u(firstNarrow + i));
+	long differ = 0, checked = 0;
+	for (int k = 0; k < 100000; ++k) {
+		const double z = (firstNarrow + 1) * dz + k * 7.3e-4 * dz * 97; // inside both tables
+		if (z >= (firstNarrow + 9000 - 1) * dz) break;
+		const double a = tableAt(wide.data(), int(wide.size()), z0, firstWide, dz, z);
+		const double b = tableAt(narrow.data(), int(narrow.size()), z0, firstNarrow, dz, z);
+		differ += a != b, ++checked;
+		ASSERT_NEAR(a, u(long(std::floor(z / dz))), 4e-3);
+	}
+	EXPECT_GT(checked, 10000);
+	EXPECT_EQ(differ, 0) << "of " << checked << " heights";
+	// ends: held constant, and a non-finite height reads the lowest node
+	EXPECT_EQ(tableAt(narrow.data(), int(narrow.size()), z0, firstNarrow, dz, 0.0), narrow.front());
+	EXPECT_EQ(tableAt(narrow.data(), int(narrow.size()), z0, firstNarrow, dz, 1.0), narrow.back());
+	EXPECT_EQ(tableAt(narrow.data(), int(narrow.size()), z0, firstNarrow, dz, std::nan("")), narrow.front());
+}
+
 TEST(Threads, OneAndTwoThreadsGiveTheSameBits)
 {
 	// above 4000 spheres two threads take the two-phase path (pairs, then each sphere gathers its pairs' forces),
