@@ -601,11 +601,10 @@ def run_metrics(run):
     for f in ("phi", "c_l", "p", "I"):
         v = run.col(f)[sel]
         if np.isfinite(v).any():
-            sd = run.col(f + "_std")[sel] if run.has(f + "_std") else np.full(n, np.nan)
-            ns = run.col("n_samples")[sel]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                se = sd / np.sqrt(np.where(ns > 0, ns, np.nan))
-            err = float(np.sqrt(np.nansum(se ** 2)) / n) if np.isfinite(se).any() else None
+            # each layer's own standard error where the sampler kept the field's series (segforce.stats, as for F);
+            # std/sqrt(n) for a summary without them; none where a layer has none (I has no spread: not compared)
+            se = run.se(f)[sel] if run.has(f + "_std") else np.full(n, np.nan)
+            err = float(np.sqrt(np.sum(se ** 2)) / n) if np.isfinite(se).all() else None
             out["interior_" + f] = (float(np.nanmean(v)), err)
     return out
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from segforce import model, stats
 from segforce.constants import G0
+from segforce.sampler import SERIES_FIELDS
 
 COLUMNS = ("z", "z_over_H", "u", "u_std", "gdot", "gdot_std", "dgdz", "p", "p_std", "dpdz", "c_l", "c_l_std", "phi", "I",
            "N_l", "N_s", "n_samples", "F_l", "F_l_std", "F_s", "F_s_std", "model_F_l", "model_F_s", "model_F_l_sigma",
@@ -18,6 +19,8 @@ COLUMNS = ("z", "z_over_H", "u", "u_std", "gdot", "gdot_std", "dgdz", "p", "p_st
 # trusted), their integrated autocorrelation times [samples], and whether the layer passes every rule of
 # reliability() (its reasons are in summary.json's "unreliable_layers").
 COLUMNS += ("F_l_sem", "F_s_sem", "F_l_tau", "F_s_tau", "reliable")
+# The same for the sampled fields whose series the sampler keeps (segforce.sampler.SERIES_FIELDS), and phi's spread
+COLUMNS += ("phi_std",) + tuple(f + k for f in SERIES_FIELDS for k in ("_sem", "_tau"))
 # Fewer spheres of a species in a layer than this: its centre of mass, and so F_res, jumps with single contacts
 # (the paper's layers hold hundreds; a smoke layer ~30 large and ~250 small at c_l = 0.5)
 MIN_SPHERES = 10
@@ -95,6 +98,8 @@ def layer_table(p, H, fields, forces, cos_theta, series=None):
                 model_F_l=np.where(valid, pred.F_l, np.nan), model_F_s=np.where(valid, pred.F_s, np.nan),
                 model_F_l_sigma=np.where(valid, pred.sigma_l, np.nan), model_F_s_sigma=np.where(valid, pred.sigma_s, np.nan),
                 model_valid=valid, model_negative_A=np.asarray(pred.negative_A), sum_rule_residual=F["sum_rule_residual"])
+    nan = np.full(n, np.nan)  # fields of a sampler that kept no series (or a summary re-read from an older run)
+    rows.update({k: f.get(k, nan) for k in ("phi_std",) + tuple(x + e for x in SERIES_FIELDS for e in ("_sem", "_tau"))})
     if p.spec.controlled:
         gdot, dgdz, pr, dpdz = imposed_fields(p, H, z, np.nanmean(f["p"]))
         nominal_cl = np.array([p.cl_at(min(1.0, max(0.0, x))) for x in z / H])
@@ -210,6 +215,16 @@ def lid_summary(heights, pressure_over_P0=None):
     return out
 
 
+def _mean_error(rows, field, sel):
+    """Standard error of the mean of `field` over the layers sel (independent layers), or None where a layer has none."""
+    se = stats.standard_error(rows[field + "_sem"], rows[field + "_std"], rows[field + "_tau"], rows["n_samples"])[0][sel]
+    return float(np.sqrt(np.sum(se ** 2)) / sel.sum()) if np.isfinite(se).all() else None
+
+
+def _scaled(x, factor):
+    return None if x is None else x * factor
+
+
 def state_summary(p, bed, rows):
     """The state the flow ran at: the interior mean pressure in units of rho phi g0 H (phi = Params.phi, H the nominal
     height: the scale the paper's P0 are given in), i.e. the sampler's time-averaged p of each layer not touching a
@@ -221,9 +236,9 @@ def state_summary(p, bed, rows):
                   "with phi = %g and the nominal H = %g m" % (p.phi, p.height),
            "layers": int(inner.sum()),
            "p_over_rho_phi_g0_H": float(np.mean(rows["p"][inner]) / scale) if inner.any() else None,
-           # its error: the layers' sample standard deviation over sqrt(samples), layers and samples taken as independent
-           "p_error_over_rho_phi_g0_H": float(np.sqrt(np.sum(rows["p_std"][inner] ** 2 / np.maximum(rows["n_samples"][inner], 1))) /
-                                              inner.sum() / scale) if inner.any() else None,
+           # its error: each layer's standard error from its own series (segforce.stats.standard_error), the layers taken
+           # as independent; none where a layer has none (too few samples, or a run resumed from a checkpoint without series)
+           "p_error_over_rho_phi_g0_H": _scaled(_mean_error(rows, "p", inner) if inner.any() else None, 1 / scale),
            "phi_interior": float(np.nanmean(rows["phi"][inner])) if inner.any() else None,
            "target_p_over_rho_phi_g0_H": None}
     if p.spec.top == "fixed":

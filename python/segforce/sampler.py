@@ -16,9 +16,13 @@ a shear-rate gradient of the wrong sign (flow b, reduced size).
 """
 import numpy as np
 
-from segforce import model
+from segforce import model, stats
 
 FIELDS = ("u", "phi", "c_l", "p", "gdot", "dgdz", "dpdz")
+# Fields whose samples are kept as a series: the standard error of their time average then comes from their own
+# correlation (segforce.stats.mean_error, as for F), not from std/sqrt(n), which counts correlated samples as
+# independent (2-3x too small at a sample every ~10 ms: the nightly's drift and pressure checks read these errors).
+SERIES_FIELDS = ("u", "phi", "c_l", "p")
 
 
 def _gradient(f, z):
@@ -74,6 +78,7 @@ class ProfileSampler:
         self.n = 0
         self.sums = {f: np.zeros(n_layers) for f in FIELDS}
         self.sq = {f: np.zeros(n_layers) for f in FIELDS}
+        self.series = {f: [] for f in SERIES_FIELDS}  # per sample, the layers' values; None: resumed without them
 
     @classmethod
     def on_layers_of(cls, engine, ids, large, walls=(), top=-np.inf):
@@ -123,15 +128,28 @@ class ProfileSampler:
         for f in FIELDS:
             self.sums[f] += values[f]
             self.sq[f] += values[f] ** 2
+        if self.series is not None:
+            for f in SERIES_FIELDS:
+                self.series[f].append(np.array(values[f], float))
         self.n += 1
 
     def result(self):
-        """Means and standard deviations over the samples: {field: array, field + '_std': array}, plus 'z'."""
+        """Means and standard deviations over the samples: {field: array, field + '_std': array}, plus 'z'; for
+        SERIES_FIELDS also field + '_sem' and field + '_tau' (segforce.stats.mean_error of each layer's series; NaN
+        where it gives none, e.g. under 20 samples, or the run resumed from a checkpoint that kept no series)."""
         out = {"z": self.centres, "samples": self.n}
         for f in FIELDS:
             m = self.sums[f] / self.n if self.n else np.full_like(self.sums[f], np.nan)
             var = (self.sq[f] - self.n * m ** 2) / (self.n - 1) if self.n > 1 else np.full_like(m, np.nan)
             out[f], out[f + "_std"] = m, np.sqrt(np.maximum(var, 0))
+        nl = len(self.centres)
+        for f in SERIES_FIELDS:
+            est = [None] * nl
+            if self.series is not None and self.series[f]:
+                a = np.array(self.series[f], float)  # (samples, layers)
+                est = [stats.mean_error(a[:, j]) for j in range(nl)]
+            out[f + "_sem"] = np.array([e.sem if e else np.nan for e in est])
+            out[f + "_tau"] = np.array([e.tau if e else np.nan for e in est])
         return out
 
     # checkpoints: the sums travel exactly (float64 arrays in an npz)
@@ -139,6 +157,9 @@ class ProfileSampler:
         d = {"n": np.array(self.n), "edges": self.edges}
         for f in FIELDS:
             d["sum_" + f], d["sq_" + f] = self.sums[f], self.sq[f]
+        if self.series is not None:
+            for f in SERIES_FIELDS:
+                d["series_" + f] = np.array(self.series[f], float).reshape(len(self.series[f]), len(self.centres))
         return d
 
     def restore(self, d):
@@ -146,3 +167,5 @@ class ProfileSampler:
         self.edges = np.array(d["edges"])
         for f in FIELDS:
             self.sums[f], self.sq[f] = np.array(d["sum_" + f]), np.array(d["sq_" + f])
+        kept = all("series_" + f in d for f in SERIES_FIELDS)  # a checkpoint written before the series were kept has none
+        self.series = {f: list(np.array(d["series_" + f], float)) for f in SERIES_FIELDS} if kept else None

@@ -4,7 +4,8 @@ import unittest
 
 import numpy as np
 
-from segforce.sampler import layer_geometry, layer_gradients, slab_integrals
+from segforce import stats
+from segforce.sampler import FIELDS, SERIES_FIELDS, ProfileSampler, layer_geometry, layer_gradients, slab_integrals
 
 D = 0.004  # d_l [m]
 
@@ -68,6 +69,48 @@ class Geometry(unittest.TestCase):
         np.testing.assert_allclose(g["dpdz"][:3], -1.0)
         self.assertTrue(np.isnan(g["gdot"][3]))
 
+
+
+def fed_sampler(samples, layers=3, a=0.8, seed=2):
+    """A sampler fed AR(1) series of coefficient a (tau = 9 samples) in every field and layer, as sample() adds them."""
+    rng = np.random.default_rng(seed)
+    s = ProfileSampler(range(5), [True] * 5, 0.0, 0.01, layers)
+    x = np.zeros(layers)
+    for _ in range(samples):
+        x = a * x + rng.normal(size=layers)
+        for f in FIELDS:
+            s.sums[f] += 1 + x
+            s.sq[f] += (1 + x) ** 2
+        for f in SERIES_FIELDS:
+            s.series[f].append(1 + x)
+        s.n += 1
+    return s
+
+
+class FieldErrors(unittest.TestCase):
+    def test_each_field_has_the_error_of_its_own_correlated_series(self):
+        s = fed_sampler(2000)
+        r = s.result()
+        series = np.array(s.series["p"])
+        for j in range(3):
+            self.assertEqual(r["p_sem"][j], stats.mean_error(series[:, j]).sem)
+        # correlated samples: the error is sqrt(tau) = 3x std/sqrt(n), within the estimate's own noise
+        ratio = r["p_sem"] / (r["p_std"] / np.sqrt(s.n))
+        self.assertTrue(np.all((ratio > 2.3) & (ratio < 3.7)), ratio)
+        self.assertTrue(np.all((r["p_tau"] > 6) & (r["p_tau"] < 13)), r["p_tau"])
+
+    def test_series_survive_a_checkpoint_and_an_old_one_gives_no_error(self):
+        s = fed_sampler(300)
+        d = {k: np.array(v) for k, v in s.state().items()}
+        back = ProfileSampler(range(5), [True] * 5, 0.0, 1.0, 0)
+        back.restore(d)
+        for f in SERIES_FIELDS:
+            np.testing.assert_array_equal(back.result()[f + "_sem"], s.result()[f + "_sem"])
+        old = {k: v for k, v in d.items() if not k.startswith("series_")}  # written before the series were kept
+        back.restore(old)
+        r = back.result()
+        self.assertTrue(np.isnan(r["p_sem"]).all() and np.isnan(r["p_tau"]).all())
+        np.testing.assert_array_equal(r["p"], s.result()["p"])  # the means are still there
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)

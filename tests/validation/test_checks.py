@@ -197,6 +197,23 @@ class Statistics(unittest.TestCase):
         self.assertAlmostEqual(checks.zero_crossing(np.array([0.1, 0.3, 0.5]), np.array([-1.0, 1.0, 2.0])), 0.2)
         self.assertIsNone(checks.zero_crossing(np.array([0.1, 0.3]), np.array([1.0, 2.0])))
 
+    def test_drift_metrics_of_the_fields_carry_their_series_error(self):
+        """A field's interior mean is compared between nights with its layers' own standard errors (the sampler's
+        p_sem, or p_std sqrt(p_tau/n) where it refused); a summary without them falls back to std/sqrt(n)."""
+        s = synthetic.summary("linear-gravity", FLAT_A)
+        old = checks.run_metrics(checks.RunData(s, tag="a"))
+        inner = checks.RunData(s, tag="a").interior
+        n = int(inner.sum())
+        p_std = np.array([l["p_std"] for l in s["layers"]])[inner]
+        self.assertAlmostEqual(old["interior_p"][1], np.sqrt(np.sum(p_std ** 2 / 100)) / n)
+        for l in s["layers"]:  # correlated over 9 samples; one layer refused by stats (no sem), its tau kept
+            l.update(p_sem=3 * l["p_std"] / 10, p_tau=9.0)
+        s["layers"][3]["p_sem"] = None
+        new = checks.run_metrics(checks.RunData(s, tag="a"))
+        self.assertAlmostEqual(new["interior_p"][1], 3 * old["interior_p"][1])
+        s["layers"][3]["p_tau"] = None  # neither: no error to compare with
+        self.assertIsNone(checks.run_metrics(checks.RunData(s, tag="a"))["interior_p"][1])
+
     def test_a_summary_without_layers_is_refused(self):
         with self.assertRaisesRegex(ValueError, "no layers"):
             checks.RunData({"status": "failed", "flow": {"name": "x"}, "params": {"size": "smoke"}})
