@@ -82,7 +82,7 @@ def setting(knob, v, base):
         return "%d threads" % v, [], ["-j", "%d" % v]
     if knob == "gpu":
         return "GPU offload", ["--gpu"], []
-    if knob == "offload":
+    if knob == "offload":  # the other path than the base's (plan() swaps it when the base runs the offload)
         return "offload on the CPU cores", ["--offload", "cpu"], []
     raise ValueError("unknown knob %s; the knobs: %s" % (knob, ", ".join(KNOBS)))
 
@@ -126,10 +126,30 @@ def ensure_run(build, out, flow, args, launcher=()):
     return json.load(open(summ)), "ran"
 
 
+PATH_OPTIONS = {"--offload": 1, "--offload-mode": 1, "--gpu": 0}  # the path a run takes, and how many values each option has
+
+
+def split_path(args):
+    """(path options, the others) of a flow command line: the path (YADE's engines, the offload on CPU or GPU) is not a
+    knob of accuracy but how every run of the map is made, the presets' included."""
+    path, rest, i = [], [], 0
+    while i < len(args):
+        n = PATH_OPTIONS.get(args[i])
+        if n is None:
+            rest.append(args[i])
+            i += 1
+        else:
+            path += args[i:i + 1 + n]
+            i += 1 + n
+    return path, rest
+
+
 def plan(a):
     """The runs of the map: dicts with flow, knob, label, args, launcher, role ('base', 'knob', 'reference', 'preset')."""
     runs = []
     extra = shlex.split(a.base_args)
+    path, rest = split_path(extra)
+    on_gpu = "--gpu" in path or ("--offload" in path and path[path.index("--offload") + 1:][:1] == ["cuda"])
     for flow in a.flows:
         base_args = ["--size", a.base] + extra
         base, _ = make_params(flow, base_args)
@@ -142,20 +162,24 @@ def plan(a):
         runs.append(dict(flow=flow, knob="base", label="base (%s%s)" % (a.base, " + " + a.base_args if a.base_args else ""),
                          args=base_args, launcher=[], role="base"))
         for knob in a.knobs:
-            if knob == "gpu" and not (a.gpu or gpu_present()):
+            if knob == "gpu" and (on_gpu or not (a.gpu or gpu_present())):
                 continue
             for v in values[knob]:
                 if is_base(knob, v, base):
                     continue
                 label, args, launcher = setting(knob, v, base)
+                if knob == "offload" and path:  # the base takes the offload: the other path is YADE's own engines
+                    runs.append(dict(flow=flow, knob=knob, label="YADE's engines (no offload)", args=["--size", a.base] + rest, launcher=[],
+                                     role="knob"))
+                    continue
                 runs.append(dict(flow=flow, knob=knob, label=label, args=base_args + args, launcher=launcher, role="knob"))
         ref = shlex.split(a.reference_args) if a.reference_args is not None else \
             ["--L", "%g" % (2 * base.L), "--W", "%g" % (2 * base.W), "--avg-end", "%g" % (base.avg_start + 3 * (base.avg_end - base.avg_start))]
         runs.append(dict(flow=flow, knob="reference", label="reference (%s)" % " ".join(ref), args=base_args + ref, launcher=[], role="reference"))
         for preset in a.presets:
-            if preset == a.base and not extra:
+            if preset == a.base and not rest:
                 continue  # the base run is that preset
-            runs.append(dict(flow=flow, knob="preset", label="preset %s" % preset, args=["--size", preset], launcher=[], role="preset",
+            runs.append(dict(flow=flow, knob="preset", label="preset %s" % preset, args=["--size", preset] + path, launcher=[], role="preset",
                              only_if_done=(preset == "paper")))
     return runs
 

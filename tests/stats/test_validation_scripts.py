@@ -55,6 +55,20 @@ class AccuracyCost(unittest.TestCase):
             self.assertLess(time.time() - t0, 60)
 
 
+class AccuracyCostPlan(unittest.TestCase):
+    def test_the_path_is_how_every_run_is_made_and_the_offload_knob_is_the_other_path(self):
+        for base, other, preset in ((TINY + " --offload cpu", ["--size", "smoke"] + TINY.split(), ["--size", "reduced", "--offload", "cpu"]),
+                                    (TINY, ["--size", "smoke"] + TINY.split() + ["--offload", "cpu"], ["--size", "reduced"])):
+            with self.subTest(base=base):
+                rc, log = script("accuracy_cost.py", "--base", "smoke", "--base-args", base, "--flows", "linear-gravity", "--knobs",
+                                 "offload,dt", "--values", "dt=20", "--presets", "reduced", "--dry-run")
+                self.assertEqual(rc, 0, log[-2000:])
+                lines = {l.split()[1]: l for l in log.splitlines() if l.startswith("linear-gravity")}
+                self.assertEqual(lines["offload"].split("  ")[-1].split(), other)  # never the base run a second time
+                self.assertEqual(lines["preset"].split("  ")[-1].split(), preset)  # the presets on the base's path
+                self.assertEqual(" --offload cpu" in base, "--offload" in lines["dt"])
+
+
 class Scaling(unittest.TestCase):
     def test_two_sizes(self):
         with tempfile.TemporaryDirectory() as d:
