@@ -127,14 +127,17 @@ class Smoke(unittest.TestCase):
 
     def test_fixed_gap_runs_at_the_papers_pressure(self):
         # flows b, c, g: the gap found by the gap stage (a lid under the paper's P0 with the flow driven) holds the
-        # paper's pressure once fixed, within 15 %
+        # paper's pressure once fixed, within 15 %, or within 3 of the run's own standard errors where those are wider:
+        # a smoke run's p is uncertain by 5-7 % (its series' error; runs of one flow scattered as much: (b) 0.614, 0.644,
+        # 0.702 against 0.61, (g) 0.86, 1.005 against 0.89), so 15 % alone failed a sound run now and then; never beyond 25 %
         state = self.s["state"]
         if FLOW not in ("exponential", "parabolic", "vertical-chute"):
             self.assertIsNone(state["target_p_over_rho_phi_g0_H"])
             self.skipTest("not a fixed-gap flow")
         target = {"exponential": 0.61, "parabolic": 0.73, "vertical-chute": 0.89}[FLOW]
         self.assertAlmostEqual(state["target_p_over_rho_phi_g0_H"], target)
-        self.assertAlmostEqual(state["p_over_rho_phi_g0_H"] / target, 1, delta=0.15, msg=state)
+        err = state["p_error_over_rho_phi_g0_H"]
+        self.assertAlmostEqual(state["p_over_rho_phi_g0_H"] / target, 1, delta=min(0.25, max(0.15, 3 * err / target if err else 0)), msg=state)
         stage = state["gap_stage"]
         self.assertEqual(stage["gap"], self.s["H"])
         self.assertAlmostEqual(self.s["H_over_d_l"] / 12, 1, delta=0.15)  # the fill lands the gap near the nominal H
