@@ -20,7 +20,8 @@ COLUMNS = ("z", "z_over_H", "u", "u_std", "gdot", "gdot_std", "dgdz", "p", "p_st
 # reliability() (its reasons are in summary.json's "unreliable_layers").
 COLUMNS += ("F_l_sem", "F_s_sem", "F_l_tau", "F_s_tau", "reliable")
 # The same for the sampled fields whose series the sampler keeps (segforce.sampler.SERIES_FIELDS), and phi's spread
-COLUMNS += ("phi_std",) + tuple(f + k for f in SERIES_FIELDS for k in ("_sem", "_tau"))
+FIELD_ERROR_COLUMNS = ("phi_std",) + tuple(f + k for f in SERIES_FIELDS for k in ("_sem", "_tau"))
+COLUMNS += FIELD_ERROR_COLUMNS
 # Fewer spheres of a species in a layer than this: its centre of mass, and so F_res, jumps with single contacts
 # (the paper's layers hold hundreds; a smoke layer ~30 large and ~250 small at c_l = 0.5)
 MIN_SPHERES = 10
@@ -99,7 +100,7 @@ def layer_table(p, H, fields, forces, cos_theta, series=None):
                 model_F_l_sigma=np.where(valid, pred.sigma_l, np.nan), model_F_s_sigma=np.where(valid, pred.sigma_s, np.nan),
                 model_valid=valid, model_negative_A=np.asarray(pred.negative_A), sum_rule_residual=F["sum_rule_residual"])
     nan = np.full(n, np.nan)  # fields of a sampler that kept no series (or a summary re-read from an older run)
-    rows.update({k: f.get(k, nan) for k in ("phi_std",) + tuple(x + e for x in SERIES_FIELDS for e in ("_sem", "_tau"))})
+    rows.update({k: f.get(k, nan) for k in FIELD_ERROR_COLUMNS})
     if p.spec.controlled:
         gdot, dgdz, pr, dpdz = imposed_fields(p, H, z, np.nanmean(f["p"]))
         nominal_cl = np.array([p.cl_at(min(1.0, max(0.0, x))) for x in z / H])

@@ -321,8 +321,7 @@ class Run:
             # to the step nearest the next event, where LayerRestoringForce (and the sampler) act on it: a stop there, or
             # a progress chunk that happens to end there, gives the same run (both paths: YADE's, and the resident
             # offload whose blocks of sub-steps may be cut anywhere between events; tests/flows/test_offload.py)
-            n = int(math.floor((min(targets) - O.time) / dt + 0.5))
-            n = max(1, min(chunk, n))
+            n = max(1, min(chunk, int(math.floor((min(targets) - O.time) / dt + 0.5))))
             offload.run_steps(n)
             wall_top = _engine("wallTop")
             if wall_top is not None and -0.5 * dt < O.time - p.avg_start <= 0.5 * dt:
