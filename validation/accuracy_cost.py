@@ -2,8 +2,8 @@
 
 For each flow (default: (a) linear-gravity and (b) exponential, at R = 2) the base preset runs once, then each knob
 is moved alone: footprint L x W, height H, time step (t_c/10 ... t_c/100), spin-up (avg_start, the window's length
-kept), the layers' re-assignment ahead of the window, window length, sample period, layer thickness, spring constant k, threads (-j) and, where a CUDA device is
-present, --gpu. Every run reports its wall time and particle-steps/s (summary.json) and the error of its interior
+kept), the layers' re-assignment ahead of the window, window length, sample period, layer thickness, spring constant k, threads (-j)
+and the path (YADE's engines, the offload on the CPU cores, on the GPU where a CUDA device is present). Every run reports its wall time and particle-steps/s (summary.json) and the error of its interior
 F_l, F_s split in two:
     statistical  the run's own standard error (segforce.stats, from its time series: no second seed)
     bias         its interior mean minus that of a reference run, larger and longer than the base (by default
@@ -17,14 +17,19 @@ Runs live in --out/runs/<flow>/<tag>: a finished one is reused, an interrupted o
 the map can be stopped and continued; --jobs runs several at a time (their wall times then share the cores: the
 CSV says how many ran at once).
 
-    PYTHONPATH=python:build/python python3 validation/accuracy_cost.py [--base reduced] [--flows linear-gravity,exponential]
-        [--knobs dt,window,...] [--values dt=20,50 --values k=30,300] [--jobs 2] [--out results/accuracy_cost]
+    PYTHONPATH=python:build/python python3 validation/accuracy_cost.py [--base reduced] [--offload cpu|cuda | --gpu]
+        [--flows linear-gravity,exponential] [--knobs dt,window,...] [--values dt=20,50 --values k=30,300] [--jobs 2]
+        [--out results/accuracy_cost]
+
+--offload / --gpu is the path of every run (base, knobs, reference, presets), as for the other validation drivers;
+the path knob then compares the base with the other paths.
 
 Knob values (--values KNOB=v1,v2,...): footprint = factors on L and W; H = heights [d_l]; dt = divisors of t_c;
 spin_up = avg_start [s]; reassign = how long before the window the layers are re-assigned [s] (the paper:
 0, and the restoring force's response to the new layers is averaged in); window = window lengths [s]; sample = periods [s]; layer = thicknesses [d_l]; k = [N/m];
-threads = thread counts; gpu = 1 (the offload; skipped without a device). Each value equal to the base's is the
-base run itself. --base-args adds options to every run (e.g. a tiny box for a test of this script)."""
+threads = thread counts; path = yade, cpu, cuda (cuda by default only where nvidia-smi finds a device). Each value
+equal to the base's is the base run itself. --base-args adds options to every run (e.g. a tiny box for a test of
+this script), but not the path (--offload)."""
 import argparse
 import concurrent.futures
 import json
@@ -41,10 +46,14 @@ SRC = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(SRC, "python"))
 sys.path.insert(0, HERE)
 
+import figure  # noqa: E402
 from segforce.checkpoint import has_checkpoint  # noqa: E402
 from segforce.flows import make_params  # noqa: E402
 
-KNOBS = ("footprint", "H", "dt", "spin_up", "reassign", "window", "sample", "layer", "k", "threads", "offload", "gpu")
+KNOBS = ("footprint", "H", "dt", "spin_up", "reassign", "window", "sample", "layer", "k", "threads", "path")
+# the paths a run can take: (flow options, label); the name is figure.offload_of's (None: YADE's engines)
+PATHS = {"yade": ([], "YADE's engines"), "cpu": (["--offload", "cpu"], "the offload on the CPU cores"),
+         "cuda": (["--offload", "cuda"], "the offload on the GPU")}
 FLOWS = ("linear-gravity", "exponential")
 
 
@@ -54,7 +63,8 @@ def default_values(base):
     return {"footprint": [0.6, 1.5], "H": [round(0.75 * base.H, 3), round(1.5 * base.H, 3)], "dt": [10, 20, 100],
             "spin_up": [round(0.5 * base.avg_start, 6), round(2 * base.avg_start, 6)],
             "reassign": [round(0.02 * win, 6), round(min(base.avg_start, 0.1 * win), 6)], "window": [round(0.5 * win, 6), round(2 * win, 6)],
-            "sample": [0.002, 0.005, 0.02], "layer": [2.0, 3.5], "k": [30.0, 300.0, 1000.0], "threads": [2], "offload": [1], "gpu": [1]}
+            "sample": [0.002, 0.005, 0.02], "layer": [2.0, 3.5], "k": [30.0, 300.0, 1000.0], "threads": [2],
+            "path": ["yade", "cpu"] + (["cuda"] if gpu_present() else [])}
 
 
 def setting(knob, v, base):
@@ -80,10 +90,6 @@ def setting(knob, v, base):
         return "k = %g N/m" % v, ["--k", "%g" % v], []
     if knob == "threads":
         return "%d threads" % v, [], ["-j", "%d" % v]
-    if knob == "gpu":
-        return "GPU offload", ["--gpu"], []
-    if knob == "offload":  # the other path than the base's (plan() swaps it when the base runs the offload)
-        return "offload on the CPU cores", ["--offload", "cpu"], []
     raise ValueError("unknown knob %s; the knobs: %s" % (knob, ", ".join(KNOBS)))
 
 
@@ -91,7 +97,7 @@ def is_base(knob, v, base):
     """Whether knob = v is the base preset's own setting (that point is the base run)."""
     same = {"footprint": v == 1, "H": v == base.H, "dt": abs(base.tc / v - base.time_step) < 1e-12 * base.time_step,
             "spin_up": v == base.avg_start, "reassign": v == 0, "window": abs(v - (base.avg_end - base.avg_start)) < 1e-12, "sample": v == base.sample,
-            "layer": v == base.layer, "k": v == base.k, "threads": v == 1, "gpu": False, "offload": False}
+            "layer": v == base.layer, "k": v == base.k, "threads": v == 1}
     return same[knob]
 
 
@@ -126,58 +132,46 @@ def ensure_run(build, out, flow, args, launcher=()):
     return json.load(open(summ)), "ran"
 
 
-PATH_OPTIONS = {"--offload": 1, "--offload-mode": 1, "--gpu": 0}  # the path a run takes, and how many values each option has
-
-
-def split_path(args):
-    """(path options, the others) of a flow command line: the path (YADE's engines, the offload on CPU or GPU) is not a
-    knob of accuracy but how every run of the map is made, the presets' included."""
-    path, rest, i = [], [], 0
-    while i < len(args):
-        n = PATH_OPTIONS.get(args[i])
-        if n is None:
-            rest.append(args[i])
-            i += 1
-        else:
-            path += args[i:i + 1 + n]
-            i += 1 + n
-    return path, rest
+PATH_OPTIONS = ("--offload", "--offload-mode", "--gpu")  # the path's options of a flow command line: not in --base-args
 
 
 def plan(a):
-    """The runs of the map: dicts with flow, knob, label, args, launcher, role ('base', 'knob', 'reference', 'preset')."""
+    """The runs of the map: dicts with flow, knob, label, args, launcher, role ('base', 'knob', 'reference', 'preset').
+    Every run takes the base's path (a.path, PATHS' name) but the path knob's, which takes the others."""
     runs = []
     extra = shlex.split(a.base_args)
-    path, rest = split_path(extra)
-    on_gpu = "--gpu" in path or ("--offload" in path and path[path.index("--offload") + 1:][:1] == ["cuda"])
+    path = PATHS[a.path][0]
     for flow in a.flows:
-        base_args = ["--size", a.base] + extra
+        base_args = ["--size", a.base] + path + extra
         base, _ = make_params(flow, base_args)
         values = default_values(base)
         for item in a.values:
             knob, _, vs = item.partition("=")
             if knob not in KNOBS:
                 raise SystemExit("--values %s: unknown knob; the knobs: %s" % (item, ", ".join(KNOBS)))
-            values[knob] = [float(v) for v in vs.split(",") if v]
-        runs.append(dict(flow=flow, knob="base", label="base (%s%s)" % (a.base, " + " + a.base_args if a.base_args else ""),
+            if knob == "path":
+                values[knob] = [v for v in vs.split(",") if v]
+                if not set(values[knob]) <= set(PATHS):
+                    raise SystemExit("--values %s: the paths are %s" % (item, ", ".join(PATHS)))
+            else:
+                values[knob] = [float(v) for v in vs.split(",") if v]
+        runs.append(dict(flow=flow, knob="base", label="base (%s, %s%s)" % (a.base, PATHS[a.path][1], " + " + a.base_args if a.base_args else ""),
                          args=base_args, launcher=[], role="base"))
         for knob in a.knobs:
-            if knob == "gpu" and (on_gpu or not (a.gpu or gpu_present())):
-                continue
             for v in values[knob]:
+                if knob == "path":
+                    if v != a.path:
+                        runs.append(dict(flow=flow, knob=knob, label=PATHS[v][1], args=["--size", a.base] + PATHS[v][0] + extra, launcher=[], role="knob"))
+                    continue
                 if is_base(knob, v, base):
                     continue
                 label, args, launcher = setting(knob, v, base)
-                if knob == "offload" and path:  # the base takes the offload: the other path is YADE's own engines
-                    runs.append(dict(flow=flow, knob=knob, label="YADE's engines (no offload)", args=["--size", a.base] + rest, launcher=[],
-                                     role="knob"))
-                    continue
                 runs.append(dict(flow=flow, knob=knob, label=label, args=base_args + args, launcher=launcher, role="knob"))
         ref = shlex.split(a.reference_args) if a.reference_args is not None else \
             ["--L", "%g" % (2 * base.L), "--W", "%g" % (2 * base.W), "--avg-end", "%g" % (base.avg_start + 3 * (base.avg_end - base.avg_start))]
         runs.append(dict(flow=flow, knob="reference", label="reference (%s)" % " ".join(ref), args=base_args + ref, launcher=[], role="reference"))
         for preset in a.presets:
-            if preset == a.base and not rest:
+            if preset == a.base and not extra:
                 continue  # the base run is that preset
             runs.append(dict(flow=flow, knob="preset", label="preset %s" % preset, args=["--size", preset] + path, launcher=[], role="preset",
                              only_if_done=(preset == "paper")))
@@ -241,7 +235,6 @@ def write_outputs(out, rows, ref_rows):
                      _fmt(r["F_l"]), _fmt(r["F_l_sem"]), _fmt(r["F_l_bias"]), _fmt(r["F_l_bias_sigma"]), total, _fmt(r["F_s"]), _fmt(r["F_s_sem"])))
     with open(os.path.join(out, "accuracy_cost.md"), "w") as fh:
         fh.write("\n".join(md) + "\n")
-    import figure
     plt = figure._plt()
     flows = sorted(set(r["flow"] for r in rows))
     fig, axes = plt.subplots(1, len(flows), figsize=(5.5 * len(flows), 4.2), squeeze=False)
@@ -276,12 +269,15 @@ def main(argv=None):
     ap.add_argument("--reference-args", default=None, help="options of the reference run on top of the base (default: 2x L and W, 3x window)")
     ap.add_argument("--presets", type=lambda s: [x for x in s.split(",") if x], default=["smoke", "reduced", "paper"],
                     help="presets to mark (paper only where its run exists already); '' for none")
-    ap.add_argument("--gpu", action="store_true", help="include the --gpu knob even if nvidia-smi finds no device")
+    figure.add_offload_options(ap)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--dry-run", action="store_true", help="print the runs and stop")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=os.path.join(SRC, "results", "accuracy_cost"))
     a = ap.parse_args(argv)
+    if any(x in PATH_OPTIONS for x in shlex.split(a.base_args)):
+        ap.error("--base-args: give the runs' path with --offload cpu|cuda (or --gpu), not in --base-args")
+    a.path = figure.offload_of(a) or "yade"
     for k in a.knobs:
         if k not in KNOBS:
             ap.error("unknown knob %s; the knobs: %s" % (k, ", ".join(KNOBS)))

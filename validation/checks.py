@@ -23,6 +23,7 @@ F_l_tau).
 Figures are this project's numbering (validation/figure.py); PAPER_FIGURE maps them to the paper's.
 """
 import math
+import warnings
 
 import numpy as np
 
@@ -588,15 +589,20 @@ def run_metrics(run):
     n = int(sel.sum())
     for sp in ("l", "s"):
         se = run.se("F_" + sp)[sel]
-        out["interior_F_" + sp] = (float(np.mean(r["F_" + sp][sel])), float(np.sqrt(np.sum(se ** 2)) / n))  # NaN if a layer has none: not compared
+        out["interior_F_" + sp] = (float(np.mean(r["F_" + sp][sel])), stats.mean_of_independent_error(se))  # NaN if a layer has none: not compared
         m = run.col("model_F_" + sp)[sel]
         if np.isfinite(m).any():
             msd = run.col("model_F_%s_sigma" % sp)[sel]
             k = np.isfinite(m)
-            # the model's band is a spread of the prediction, not of its mean: as a standard error, divided by sqrt(samples)
+            # the model's band is the spread of the prediction over the samples' fields, not the error of its mean: as a
+            # standard error, band sqrt(tau/n), tau the longest correlation (in samples) of its inputs' series u, c_l, p
+            # where the sampler kept them, else 1 (samples counted as independent: too small an error)
             ns = run.col("n_samples")[sel][k]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                mse = np.nan_to_num(msd[k]) / np.sqrt(np.where(ns > 0, ns, np.nan))
+            with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a layer with no tau at all: nanmax of NaNs
+                tau = np.nanmax([run.col(f + "_tau")[sel][k] for f in ("u", "c_l", "p")], axis=0)
+                tau = np.where(np.isfinite(tau), np.maximum(tau, 1.0), 1.0)
+                mse = np.nan_to_num(msd[k]) * np.sqrt(tau / np.where(ns > 0, ns, np.nan))
             out["interior_model_F_" + sp] = (float(np.mean(m[k])), float(np.sqrt(np.nansum(mse ** 2)) / k.sum()))
     for f in ("phi", "c_l", "p", "I"):
         v = run.col(f)[sel]
@@ -604,7 +610,8 @@ def run_metrics(run):
             # each layer's own standard error where the sampler kept the field's series (segforce.stats, as for F);
             # std/sqrt(n) for a summary without them; none where a layer has none (I has no spread: not compared)
             se = run.se(f)[sel] if run.has(f + "_std") else np.full(n, np.nan)
-            err = float(np.sqrt(np.sum(se ** 2)) / n) if np.isfinite(se).all() else None
+            err = stats.mean_of_independent_error(se)
+            err = err if np.isfinite(err) else None
             out["interior_" + f] = (float(np.nanmean(v)), err)
     return out
 

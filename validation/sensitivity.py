@@ -103,7 +103,6 @@ def run_stats(summary):
     for sp in ("l", "s"):
         F = np.array([np.nan if l["F_" + sp] is None else l["F_" + sp] for l in layers], float)
         err, how = layer_errors(layers, sp)
-        n = max(int(inner.sum()), 1)
         out["F_" + sp] = list(F)
         out["F_%s_err" % sp] = list(err)
         out["mean_F_" + sp] = float(np.mean(F[inner])) if inner.any() else float("nan")
@@ -113,7 +112,7 @@ def run_stats(summary):
         if own is not None and math.isfinite(own):
             out["mean_F_%s_err" % sp], out["error_how_" + sp] = float(own), "the run's own standard error of the interior mean"
         else:
-            out["mean_F_%s_err" % sp] = float(np.sqrt(np.sum(err[inner] ** 2)) / n) if inner.any() else float("nan")
+            out["mean_F_%s_err" % sp] = stats.mean_of_independent_error(err[inner])
             out["error_how_" + sp] = "interior layers' errors combined as independent (" + how + ")"
     return out
 

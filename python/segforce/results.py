@@ -219,7 +219,8 @@ def lid_summary(heights, pressure_over_P0=None):
 def _mean_error(rows, field, sel):
     """Standard error of the mean of `field` over the layers sel (independent layers), or None where a layer has none."""
     se = stats.standard_error(rows[field + "_sem"], rows[field + "_std"], rows[field + "_tau"], rows["n_samples"])[0][sel]
-    return float(np.sqrt(np.sum(se ** 2)) / sel.sum()) if np.isfinite(se).all() else None
+    err = stats.mean_of_independent_error(se)
+    return err if math.isfinite(err) else None
 
 
 def _scaled(x, factor):

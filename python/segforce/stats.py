@@ -280,6 +280,13 @@ def standard_error(sem, std, tau, n):
     return np.where(own, sem, loose), own
 
 
+def mean_of_independent_error(se):
+    """Standard error of the plain mean of independent values (e.g. a flow's interior layers) with standard errors se:
+    sqrt(sum se^2) / n. NaN where any value has no error (NaN): the mean then has none either."""
+    se = np.asarray(se, dtype=float)
+    return float(np.sqrt(np.sum(se ** 2)) / se.size) if se.size else math.nan
+
+
 def layer_standard_errors(layers, name):
     """standard_error of column `name` ('F_l', 'F_s') over summary.json's layers (dicts, None for a missing value).
     A summary with no `name`_tau at all (written before the series were kept, or a synthetic one) counts its samples

@@ -243,6 +243,17 @@ class SummaryStandardError(unittest.TestCase):
         np.testing.assert_allclose(stats.layer_standard_errors(old, "F_l")[0], [0.1, 0.4])
 
 
+    def test_mean_of_independent_layers(self):
+        # four independent layers of unequal errors: the error of their plain mean is the scatter of that mean over
+        # many draws (sd of a sd estimate over 4000 draws ~1.1 %); a layer without an error leaves the mean without one
+        rng = np.random.default_rng(11)
+        se = np.array([0.05, 0.1, 0.2, 0.4])
+        means = (rng.standard_normal((4000, 4)) * se).mean(axis=1)
+        self.assertAlmostEqual(stats.mean_of_independent_error(se) / np.std(means), 1.0, delta=0.05)
+        self.assertTrue(math.isnan(stats.mean_of_independent_error([0.1, np.nan])))
+        self.assertTrue(math.isnan(stats.mean_of_independent_error([])))
+
+
 class Pieces(unittest.TestCase):
     def test_autocorrelation_is_the_direct_sum(self):
         x = np.random.default_rng(7).standard_normal(37)

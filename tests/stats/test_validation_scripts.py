@@ -56,17 +56,26 @@ class AccuracyCost(unittest.TestCase):
 
 
 class AccuracyCostPlan(unittest.TestCase):
-    def test_the_path_is_how_every_run_is_made_and_the_offload_knob_is_the_other_path(self):
-        for base, other, preset in ((TINY + " --offload cpu", ["--size", "smoke"] + TINY.split(), ["--size", "reduced", "--offload", "cpu"]),
-                                    (TINY, ["--size", "smoke"] + TINY.split() + ["--offload", "cpu"], ["--size", "reduced"])):
-            with self.subTest(base=base):
-                rc, log = script("accuracy_cost.py", "--base", "smoke", "--base-args", base, "--flows", "linear-gravity", "--knobs",
-                                 "offload,dt", "--values", "dt=20", "--presets", "reduced", "--dry-run")
+    def test_the_path_is_how_every_run_is_made_and_the_path_knob_takes_the_others(self):
+        for path, others, preset in ((["--offload", "cpu"], {"YADE's engines": [], "the offload on the GPU": ["--offload", "cuda"]},
+                                      ["--size", "reduced", "--offload", "cpu"]),
+                                     ([], {"the offload on the CPU cores": ["--offload", "cpu"], "the offload on the GPU": ["--offload", "cuda"]},
+                                      ["--size", "reduced"])):
+            with self.subTest(path=path):
+                rc, log = script("accuracy_cost.py", "--base", "smoke", "--base-args", TINY, *path, "--flows", "linear-gravity", "--knobs",
+                                 "path,dt", "--values", "dt=20", "--values", "path=yade,cpu,cuda", "--presets", "reduced", "--dry-run")
                 self.assertEqual(rc, 0, log[-2000:])
-                lines = {l.split()[1]: l for l in log.splitlines() if l.startswith("linear-gravity")}
-                self.assertEqual(lines["offload"].split("  ")[-1].split(), other)  # never the base run a second time
-                self.assertEqual(lines["preset"].split("  ")[-1].split(), preset)  # the presets on the base's path
-                self.assertEqual(" --offload cpu" in base, "--offload" in lines["dt"])
+                rows = [l for l in log.splitlines() if l.startswith("linear-gravity")]
+                got = {l.split(None, 2)[2].split("  ")[0].strip(): l.split("  ")[-1].split() for l in rows if l.split()[1] == "path"}
+                self.assertEqual(got, {k: ["--size", "smoke"] + v + TINY.split() for k, v in others.items()})  # never the base twice
+                knob = {l.split()[1]: l.split("  ")[-1].split() for l in rows}
+                self.assertEqual(knob["preset"], preset)  # the presets on the base's path
+                self.assertEqual(knob["dt"][:2 + len(path)], ["--size", "smoke"] + path)
+
+    def test_the_path_in_base_args_is_refused(self):
+        rc, log = script("accuracy_cost.py", "--base-args", "--offload cpu", "--dry-run")
+        self.assertEqual(rc, 2, log[-2000:])
+        self.assertIn("--offload cpu|cuda (or --gpu), not in --base-args", log)
 
 
 class Scaling(unittest.TestCase):

@@ -214,6 +214,20 @@ class Statistics(unittest.TestCase):
         s["layers"][3]["p_tau"] = None  # neither: no error to compare with
         self.assertIsNone(checks.run_metrics(checks.RunData(s, tag="a"))["interior_p"][1])
 
+    def test_the_model_band_becomes_an_error_with_its_inputs_correlation(self):
+        """The model's interior mean is compared between nights with band sqrt(tau/n) per layer, tau the longest of its
+        inputs' (u, c_l, p) correlation times where the sampler kept them; a summary without them counts samples as
+        independent (band/sqrt(n))."""
+        s = synthetic.summary("linear-gravity", FLAT_A)
+        old = checks.run_metrics(checks.RunData(s, tag="a"))["interior_model_F_l"][1]
+        for l in s["layers"]:
+            l.update(u_tau=4.0, c_l_tau=16.0, p_tau=None)
+        new = checks.run_metrics(checks.RunData(s, tag="a"))["interior_model_F_l"][1]
+        self.assertAlmostEqual(new, 4 * old)  # sqrt(16): the longest of the two kept
+        for l in s["layers"]:
+            l.update(u_tau=0.5, c_l_tau=None)  # anticorrelated samples count as independent, no better
+        self.assertAlmostEqual(checks.run_metrics(checks.RunData(s, tag="a"))["interior_model_F_l"][1], old)
+
     def test_a_summary_without_layers_is_refused(self):
         with self.assertRaisesRegex(ValueError, "no layers"):
             checks.RunData({"status": "failed", "flow": {"name": "x"}, "params": {"size": "smoke"}})
