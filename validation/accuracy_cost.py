@@ -114,7 +114,7 @@ def tag_of(args, launcher):
 
 def ensure_run(build, out, flow, args, launcher=()):
     """Run flow with args into out unless it finished there already; resume it if it was interrupted. Returns
-    (summary dict or None, 'reused' | 'ran' | 'refused: why'). (figure.ensure_run without launcher options.)"""
+    (summary dict or None, 'reused' | 'ran' | 'refused: why'). (figure.ensure_run takes no launcher options.)"""
     summ = os.path.join(out, "summary.json")
     if os.path.exists(summ):
         s = json.load(open(summ))
@@ -124,11 +124,11 @@ def ensure_run(build, out, flow, args, launcher=()):
     cmd = [os.path.join(build, "yade-segforce")] + list(launcher) + ["-n", "-x", script] + list(args) + ["--out", out]
     if has_checkpoint(out):
         cmd = [os.path.join(build, "yade-segforce")] + list(launcher) + ["-n", "-x", script, "--resume", out]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode == 2:  # refused before it started (bad parameters, --gpu without a device)
-        return None, "refused: " + (r.stdout + r.stderr).strip().splitlines()[-1]
-    if r.returncode != 0:
-        raise RuntimeError("%s %s failed:\n%s" % (flow, " ".join(args), (r.stdout + r.stderr)[-3000:]))
+    rc, tail = figure.run_logged(cmd, out)
+    if rc == 2:  # refused before it started (bad parameters, --gpu without a device)
+        return None, "refused: " + (tail.strip().splitlines() or ["exit 2"])[-1]
+    if rc != 0:
+        raise RuntimeError("%s %s failed:\n%s" % (flow, " ".join(args), tail))
     return json.load(open(summ)), "ran"
 
 

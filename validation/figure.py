@@ -109,10 +109,25 @@ def ensure_run(build, root, size, flow, extra, seed, offload=None):
     else:
         cmd += ["--size", size, "--seed", str(seed), "--out", out] + list(extra) + (["--offload", offload] if offload else [])
     t0 = time.time()
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise RuntimeError("%s %s failed (exit %d):\n%s" % (flow, " ".join(extra), r.returncode, (r.stdout + r.stderr)[-3000:]))
+    rc, tail = run_logged(cmd, out)
+    if rc != 0:
+        raise RuntimeError("%s %s failed (exit %d):\n%s" % (flow, " ".join(extra), rc, tail))
     return out, "ran", time.time() - t0
+
+
+def run_logged(cmd, out):
+    """Run a flow's command with its console output appended to out/console.txt: (exit code, the output's last 3000
+    characters). A file, not a pipe, so that a run outlives the driver that started it (through a pipe it would die
+    at its next progress line once the driver is gone, without a checkpoint); Ctrl-C in a terminal still reaches it
+    (same process group), and it checkpoints as on any SIGINT."""
+    os.makedirs(out, exist_ok=True)
+    path = os.path.join(out, "console.txt")
+    with open(path, "ab") as fh:
+        start = fh.tell()
+        rc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL).returncode
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        return rc, fh.read().decode(errors="replace")[-3000:]
 
 
 def ensure_runs(needed, size, jobs, build, root, seed, offload=None):

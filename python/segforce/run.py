@@ -66,14 +66,25 @@ class RunFailed(RuntimeError):
 
 
 class Log:
+    """Each line to log.txt, then to the console. A console that went away (a closed pipe: the driver that started the
+    run was killed, `| head` ended) does not stop the run: it goes on writing log.txt alone."""
+
     def __init__(self, path):
         self.f = open(path, "a")
+        self.console = True
 
     def __call__(self, msg):
         line = "[segforce %s] %s" % (time.strftime("%H:%M:%S"), msg)
-        print(line, flush=True)
         self.f.write(line + "\n")
         self.f.flush()
+        if self.console:
+            try:
+                print(line, flush=True)
+            except OSError:  # BrokenPipeError, or the terminal is gone
+                self.console = False
+                sys.stdout = open(os.devnull, "w")  # nothing else (nor the exit's flush) fails on it
+                self.f.write("[segforce %s] the console is gone: this log goes on alone\n" % time.strftime("%H:%M:%S"))
+                self.f.flush()
 
 
 def test_hook(name):

@@ -1,7 +1,8 @@
 """validation/accuracy_cost.py and validation/scaling.py end to end on a few tiny runs (~2 min on one core): their
 CSV, table and plots come out, the error is split into the run's own SE and its bias against the reference, and a
-second invocation reuses every run instead of running it again."""
+second invocation reuses every run instead of running it again; a run outlives a driver killed under it."""
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -76,6 +77,52 @@ class AccuracyCostPlan(unittest.TestCase):
         rc, log = script("accuracy_cost.py", "--base-args", "--offload cpu", "--dry-run")
         self.assertEqual(rc, 2, log[-2000:])
         self.assertIn("--offload cpu|cuda (or --gpu), not in --base-args", log)
+
+
+class DriverKilled(unittest.TestCase):
+    """A driver killed outright mid-run: the run it started goes on and finishes. Once, its output went to a pipe and
+    it died at its next progress line (BrokenPipeError), losing what it had done since its last checkpoint."""
+    EXTRA = TINY.split() + ["--avg-end", "0.5", "--progress-every", "1"]
+
+    def kill_the_driver_mid_run(self, code, run):
+        driver = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ))
+        log = os.path.join(run, "log.txt")
+        for _ in range(600):  # until the run steps (a progress line in its log), at most 10 min
+            time.sleep(1)
+            if os.path.exists(log) and "steps/s" in open(log).read():
+                break
+            self.assertIsNone(driver.poll(), "the driver ended before its run stepped")
+        driver.kill()
+        driver.wait()
+        summary = os.path.join(run, "summary.json")
+        for _ in range(900):
+            if os.path.exists(summary):
+                break
+            time.sleep(1)
+        self.assertTrue(os.path.exists(summary), open(log).read()[-2000:])
+        with open(summary) as fh:
+            self.assertGreater(len(json.load(fh)["layers"]), 0)
+        return open(log).read()
+
+    def test_validation_drivers_runs_outlive_them(self):
+        # figure.ensure_run, every validation driver's way of making a run: its output goes to the run's console.txt
+        with tempfile.TemporaryDirectory() as d:
+            sys.path.insert(0, os.path.join(SRC, "validation"))
+            import figure
+            run = figure.run_dir(d, "smoke", "linear-gravity", self.EXTRA)
+            code = ("import sys; sys.path.insert(0, %r); import figure; figure.ensure_run(%r, %r, 'smoke', 'linear-gravity', %r, 1, 'cpu')"
+                    % (os.path.join(SRC, "validation"), os.environ["SEGFORCE_BUILD_DIR"], d, self.EXTRA))
+            self.kill_the_driver_mid_run(code, run)
+            self.assertIn("t = 0.4", open(os.path.join(run, "console.txt")).read())  # its output, after the driver was gone
+
+    def test_a_run_whose_console_pipe_closes_goes_on(self):
+        with tempfile.TemporaryDirectory() as d:
+            run = os.path.join(d, "run")
+            cmd = [os.path.join(os.environ["SEGFORCE_BUILD_DIR"], "yade-segforce"), "-n", "-x", os.path.join(SRC, "scripts", "linear-gravity.py"),
+                   "--size", "smoke", "--offload", "cpu", "--out", run] + self.EXTRA
+            code = "import subprocess; subprocess.run(%r, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)" % cmd
+            log = self.kill_the_driver_mid_run(code, run)
+            self.assertIn("the console is gone", log)
 
 
 class Scaling(unittest.TestCase):
