@@ -2,9 +2,10 @@
 
 For each flow (default: (a) linear-gravity and (b) exponential, at R = 2) the base preset runs once, then each knob
 is moved alone: footprint L x W, height H, time step (t_c/10 ... t_c/100), spin-up (avg_start, the window's length
-kept), the layers' re-assignment ahead of the window, window length, sample period, layer thickness, spring constant k, threads (-j)
-and the path (YADE's engines, the offload on the CPU cores, on the GPU where a CUDA device is present). Every run reports its wall time and particle-steps/s (summary.json) and the error of its interior
-F_l, F_s split in two:
+kept), the layers' re-assignment ahead of the window, window length, sample period, layer thickness, spring constant
+k, threads (-j) and the path (YADE's engines, the offload on the CPU cores, on the GPU where a CUDA device is
+present). Every run reports its wall time and particle-steps/s (summary.json) and the error of its interior F_l, F_s
+split in two:
     statistical  the run's own standard error (segforce.stats, from its time series: no second seed)
     bias         its interior mean minus that of a reference run, larger and longer than the base (by default
                  2x the footprint and 3x the window; --reference-args), given with its uncertainty

@@ -299,10 +299,15 @@ def gap_stage(p, bed, top, log=print):
     ts, hs = [], []
     steps = max(1, int(round(period / p.time_step)))
     converged = False
+    last_progress = time.time()
     while O.time - t0 < longest - 0.5 * p.time_step:
         offload.run_steps(steps)
         ts.append(O.time - t0)
         hs.append(_lid_height(p, bed, top0))
+        if time.time() - last_progress >= p.progress_every:  # a stage of minutes at reduced size: say where it is
+            last_progress = time.time()
+            log("gap stage: t = %.3f s (at most %.3g s), lid at %.3f d_l (settled top %.3f d_l), %.0f s wall"
+                % (ts[-1], longest, hs[-1] / p.d_l, top0 / p.d_l, last_progress - wall0))
         if stab is not None:
             stab.H = hs[-1]  # the imposed profile spans the gap as it opens
         if ts[-1] >= 2 * window:

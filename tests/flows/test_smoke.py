@@ -52,7 +52,8 @@ class Smoke(unittest.TestCase):
         cls.tmp = tempfile.TemporaryDirectory()
         # the fixed-gap flows' pressure is asserted to 15 %: four times the default samples keep its standard error at
         # ~3 % (a layer's p fluctuates by 25-60 % between samples at this size)
-        extra = ["--sample", "0.0025"] if FLOW in ("exponential", "parabolic", "vertical-chute") else []
+        # (and progress every second, to see the gap stage's own progress lines)
+        extra = ["--sample", "0.0025", "--progress-every", "1"] if FLOW in ("exponential", "parabolic", "vertical-chute") else []
         cls.rc, cls.log = run_flow(FLOW, cls.tmp.name, *(extra + EXTRA))
         path = os.path.join(cls.tmp.name, "summary.json")
         cls.s = {}
@@ -140,6 +141,8 @@ class Smoke(unittest.TestCase):
         self.assertAlmostEqual(state["p_over_rho_phi_g0_H"] / target, 1, delta=min(0.25, max(0.15, 3 * err / target if err else 0)), msg=state)
         stage = state["gap_stage"]
         self.assertEqual(stage["gap"], self.s["H"])
+        if stage["wall_time_s"] > 3:  # a stage of more than a few seconds says where it is
+            self.assertRegex(self.log, r"gap stage: t = [0-9.]+ s \(at most [0-9.]+ s\), lid at [0-9.]+ d_l")
         self.assertAlmostEqual(self.s["H_over_d_l"] / 12, 1, delta=0.15)  # the fill lands the gap near the nominal H
         self.assertTrue(0.45 < state["phi_interior"] < 0.65, state["phi_interior"])
 
