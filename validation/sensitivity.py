@@ -189,14 +189,23 @@ def analyse(check, flow, size, variants, reference, claim, kind, summaries):
         tol = PROFILE_TOLERANCE.get(flow, PROFILE_TOLERANCE_DEFAULT)
         held = {r["kv"]: r["profile_deviation"] <= tol for r in rows}
         needed_hold = [held[k] for k in held if k >= KV_NEEDED]
-        smaller_fail = [not held[k] for k in held if k < KV_NEEDED]
-        result["profile_tolerance"] = tol
-        result["verdict"] = "pass" if all(needed_hold) else "fail"
-        result["note"] = ("k_v >= %g kg/s %s the profile within %g U; below it %s" %
-                          (KV_NEEDED, "holds" if all(needed_hold) else "does NOT hold", tol,
-                           "it is not held at %s (consistent with the claim that >= %g is necessary)"
-                           % (", ".join("%g" % k for k in held if k < KV_NEEDED and not held[k]) or "no gain", KV_NEEDED)
-                           if any(smaller_fail) else "it is held too (the claim's 'necessary' is not reproduced)"))
+        fails = [k for k in sorted(held) if k < KV_NEEDED and not held[k]]
+        holds_below = [k for k in sorted(held) if k < KV_NEEDED and held[k]]
+        smallest = min((k for k in held if all(held[j] for j in held if j >= k)), default=None)  # every larger gain holds too
+        result["profile_tolerance"], result["smallest_gain_held"] = tol, smallest
+        # the claim reproduced: the paper's gains hold the profile and every smaller one does not; a smaller one that
+        # holds it too leaves "necessary" unconfirmed in this box (inconclusive); the paper's gains failing: fail
+        result["verdict"] = "fail" if not all(needed_hold) else "inconclusive" if holds_below or not fails else "pass"
+        fmt = lambda ks: ", ".join("%g" % k for k in ks)
+        result["note"] = "k_v >= %g kg/s %s the profile within %g U" % (KV_NEEDED, "holds" if all(needed_hold) else "does NOT hold", tol)
+        if fails:
+            result["note"] += "; below it, it is not held at %s kg/s" % fmt(fails)
+        if holds_below:
+            result["note"] += "; it is held at %s kg/s too" % fmt(holds_below)
+        if smallest is not None:
+            result["note"] += " (from %g kg/s up every gain holds it)" % smallest
+        result["note"] += (": consistent with the claim that >= %g is necessary" % KV_NEEDED if result["verdict"] == "pass" else
+                           ": the claim's 'necessary' is not reproduced in this box" if all(needed_hold) else "")
     else:
         result["verdict"] = combine(verdicts)
         if check == "mu":

@@ -54,6 +54,13 @@ class KvCheck(unittest.TestCase):
         self.assertIn("consistent with the claim", res["note"])
         self.assertAlmostEqual(res["rows"][3]["profile_deviation"], 0, places=12)
         self.assertGreater(res["rows"][0]["profile_deviation"], 0.05)
+        self.assertEqual(res["smallest_gain_held"], 0.01)
+        # held from 1e-3 up: 0.01 suffices but is not shown necessary (what the reduced box gave)
+        runs = [made_up_run("exponential", kv, 0.0 if kv >= 1e-3 else 0.1) for kv in kvs]
+        res = sensitivity.analyse("kv", "exponential", "reduced", variants, reference, claim, kind, runs)
+        self.assertEqual(res["verdict"], "inconclusive")
+        self.assertIn("held at 0.001 kg/s too", res["note"])
+        self.assertEqual(res["smallest_gain_held"], 1e-3)
         # the paper's own gain not holding it: fail
         runs = [made_up_run("exponential", kv, 0.0 if kv >= 0.05 else 0.1) for kv in kvs]
         self.assertEqual(sensitivity.analyse("kv", "exponential", "reduced", variants, reference, claim, kind, runs)["verdict"], "fail")
