@@ -29,7 +29,10 @@ quadrature), bound = 0.05 |F_reference|:
     pass          d <= bound
     fail          d - 2 s > bound (the change exceeds the bound by more than twice its error)
     inconclusive  otherwise: the change exceeds the bound but not by more than its error allows; longer runs decide
-A check passes if every species and variant passes, fails if one fails, and is inconclusive otherwise.
+A check passes if every species and variant passes, fails if one fails, and is inconclusive otherwise. The kv check
+judges the profile instead (max |u - u_imposed|/U over the interior layers within PROFILE_TOLERANCE): pass when every
+gain >= 0.01 kg/s holds it and every smaller one does not; fail when a gain >= 0.01 does not; inconclusive when a
+smaller gain holds it too ("necessary" not shown in that box).
 Errors (segforce.stats): a layer's own standard error `F_l_sem` where the run's series gave one (correlation in time
 accounted for), otherwise the looser F_l_std sqrt(F_l_tau / n_samples). The interior mean's error is the run's own
 (summary.json's interior F_l_sem, from the per-sample interior means) where it has one, else its layers' combined as
