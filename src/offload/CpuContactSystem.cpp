@@ -191,6 +191,9 @@ namespace {
 		std::vector<int>           bm_, bc_;
 		std::vector<CellRange>     ranges_;
 		std::vector<int>           pairStart_, pairI_, pairJ_, revStart_, rev_;
+		std::vector<int>           image_;                   // per pair: j's periodic image next to i, in periods (3 each)
+		std::vector<int>           bound_, crossStart_, revCross_; // the threads' sphere ranges; per sphere: first pair crossing out, end of those crossing in
+		std::vector<std::vector<int>> found_;                 // the search's per-thread buffers
 		std::vector<unsigned char> inContact_;
 		std::vector<double>        shear_[3], normal_[3], force_[3], torque1_[3], torque2_[3], normalF_, penetration_;
 		HostPairs                  old_; // histories waiting to be carried into the next build
@@ -234,21 +237,40 @@ namespace {
 			if (!built_) return true;
 			const SphereArrays s     = spheres();
 			const int          cells = int(cellStart_.size()), nz = grid_.n[2];
-			displacementRanges(s);
-			slabs_.resize(nz);
-			for (int z = 0; z < nz; ++z)
-				slabs_[z] = slabDisplacement(grid_, ranges_.data(), z);
+			displacementRanges(s, true); // slabs_[z]: the ranges of the build-time z-slabs (slabDisplacement of the cells')
 			int rebuild = 0;
 			for (int a = 0; a < nz && !rebuild; ++a)
 				for (int b = a; b < nz && !rebuild; ++b)
 					rebuild |= int(slabsNeedRebuild(grid_, slabs_.data(), a, b));
 			if (rebuild) return true;
+			// the pairs' periodic images (image_) hold while no pair's separation along an axis can have reached half a
+			// period: at the build it was below 2 r_max + skin, since then it changed by at most the spread of D
+			if (grid_.periodic) {
+				CellRange all = emptyRange();
+				for (int z = 0; z < nz; ++z)
+					widen(all, slabs_[z]);
+				for (int a = 0; a < 3 && !all.empty; ++a)
+					if (all.hi[a] - all.lo[a] >= 0.45 * grid_.L[a] - 2 * grid_.rMax - grid_.skin) return true;
+			}
+			// cells within two of each other lie in slabs within two: when each slab's range against the union of the five
+			// slabs around it stays below skin, so does every cell's against its neighbourhood (a range within a range has
+			// a bound at most the larger's), and the cells need no test. The decision is the cell test's either way.
+			const double skin2 = grid_.skin * grid_.skin;
+			bool         quiet = true;
+			for (int z = 0; z < nz && quiet; ++z) {
+				const CellSpan sp = cellSpan(grid_, 2, z, 2);
+				CellRange      u  = emptyRange();
+				for (int k = 0; k < sp.count; ++k)
+					widen(u, slabs_[cellAt(sp, k)]);
+				quiet = slabs_[z].empty || relativeBound2(slabs_[z], u) < skin2;
+			}
+			if (quiet) return false;
 			// cells within two of each other: each cell against the union of the ranges of its 5 x 5 x 5 neighbourhood,
 			// made in three sliding passes (one per axis) instead of pair by pair. The union's bound is at least each
 			// pair's, so this rebuilds whenever the pairwise test would (sometimes a little earlier); results do not
 			// depend on when lists are rebuilt, only the cost does.
+			displacementRanges(s, false);
 			neighbourhood(ranges_, near_);
-			const double skin2 = grid_.skin * grid_.skin;
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_) reduction(| : rebuild)
 			for (int c = 0; c < cells; ++c)
 				rebuild |= int(!ranges_[c].empty && relativeBound2(ranges_[c], near_[c]) >= skin2);
@@ -256,29 +278,32 @@ namespace {
 		}
 		std::vector<CellRange> slabs_, near_, pass_;
 
-		// ranges_[c] = the range of D over the members of build-time cell c (cellDisplacement's result), made in one
-		// sweep over the spheres in index order, which reads positions as they lie in memory instead of gathering them
-		// cell by cell; min and max are exact, so the order does not matter. With threads, each sweeps a block of
+		// ranges_[c] (or, perSlab, slabs_[z]) = the range of D over the members of build-time cell c (z-slab z), made in
+		// one sweep over the spheres in index order, which reads positions as they lie in memory instead of gathering
+		// them cell by cell; min and max are exact, so the order does not matter. With threads, each sweeps a block of
 		// spheres into its own ranges, merged after.
 		std::vector<int>       cellOfSphere_;
 		std::vector<CellRange> threadRanges_;
-		void displacementRanges(const SphereArrays& s)
+		void displacementRanges(const SphereArrays& s, bool perSlab)
 		{
-			const int cells = int(ranges_.size()), parts = par_ ? threads_ : 1;
-			threadRanges_.assign(std::size_t(parts) * cells, emptyRange());
+			std::vector<CellRange>& out    = perSlab ? slabs_ : ranges_;
+			const int               groups = perSlab ? grid_.n[2] : int(cellStart_.size()), parts = par_ ? threads_ : 1;
+			const int               slab   = perSlab ? grid_.n[0] * grid_.n[1] : 1;
+			out.resize(groups);
+			threadRanges_.assign(std::size_t(parts) * groups, emptyRange());
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int t = 0; t < parts; ++t) {
-				CellRange* r  = threadRanges_.data() + std::size_t(t) * cells;
+				CellRange* r  = threadRanges_.data() + std::size_t(t) * groups;
 				const int  lo = int(long(n_) * t / parts), hi = int(long(n_) * (t + 1) / parts);
 				for (int i = lo; i < hi; ++i)
-					addDisplacement(r[cellOfSphere_[i]], s, i, ref_.data(), n_);
+					addDisplacement(r[cellOfSphere_[i] / slab], s, i, ref_.data(), n_);
 			}
-#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
-			for (int c = 0; c < cells; ++c) {
+#pragma omp parallel for schedule(static) num_threads(threads_) if (par_ && !perSlab)
+			for (int c = 0; c < groups; ++c) {
 				CellRange u = emptyRange();
 				for (int t = 0; t < parts; ++t)
-					widen(u, threadRanges_[std::size_t(t) * cells + c]);
-				ranges_[c] = u;
+					widen(u, threadRanges_[std::size_t(t) * groups + c]);
+				out[c] = u;
 			}
 		}
 
@@ -372,26 +397,49 @@ namespace {
 			SphereArrays binned = s;
 			binned.x = bx_.data(), binned.y = by_.data(), binned.z = bz_.data(), binned.radius = br_.data(), binned.mask = bm_.data(), binned.clump = bc_.data();
 
-			// candidate pairs, sorted by (i, j)
-			std::vector<int> count(n_);
-#pragma omp parallel for schedule(dynamic, 256) num_threads(threads_) if (par_)
-			for (int t = 0; t < n_; ++t) // in cell order: neighbouring searches read the same cells
-				count[order_[t]] = findCandidates(grid_, cellStart_.data(), cellEnd_.data(), order_.data(), s, binned, order_[t], nullptr);
+			// candidate pairs, sorted by (i, j): one search per sphere, in cell order (neighbouring searches read the same
+			// cells), each thread appending to its own buffer; then copied into place by sphere index
+			const int parts = par_ ? threads_ : 1;
+			found_.resize(parts);
+			std::vector<int> count(n_), from(n_), part(n_);
+#pragma omp parallel num_threads(threads_) if (par_)
+			{
+				const int        me  = par_ ? omp_get_thread_num() : 0;
+				std::vector<int>& buf = found_[me];
+				std::size_t      used = 0;
+#pragma omp for schedule(dynamic, 256)
+				for (int t = 0; t < n_; ++t) {
+					const int i = order_[t];
+					if (buf.size() < used + std::size_t(n_)) buf.resize(std::max(2 * buf.size(), used + std::size_t(n_))); // room for all
+					count[i] = findCandidates(grid_, cellStart_.data(), cellEnd_.data(), order_.data(), s, binned, i, buf.data() + used);
+					from[i] = int(used), part[i] = me;
+					used += count[i];
+				}
+			}
 			pairStart_.assign(n_ + 1, 0);
 			for (int i = 0; i < n_; ++i)
 				pairStart_[i + 1] = pairStart_[i] + count[i];
 			const std::size_t m = pairStart_[n_];
-			pairI_.resize(m), pairJ_.resize(m), inContact_.assign(m, 0);
+			pairI_.resize(m), pairJ_.resize(m), image_.resize(3 * m), inContact_.assign(m, 0);
 			for (auto* v : { shear_, normal_, force_, torque1_, torque2_ })
 				for (int a = 0; a < 3; ++a)
 					v[a].assign(m, 0.);
 			normalF_.assign(m, 0.), penetration_.assign(m, 0.);
-#pragma omp parallel for schedule(dynamic, 256) num_threads(threads_) if (par_)
-			for (int t = 0; t < n_; ++t) {
-				const int i = order_[t];
-				findCandidates(grid_, cellStart_.data(), cellEnd_.data(), order_.data(), s, binned, i, pairJ_.data() + pairStart_[i]);
-				for (int k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
+#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
+			for (int i = 0; i < n_; ++i) {
+				std::copy_n(found_[part[i]].data() + from[i], count[i], pairJ_.data() + pairStart_[i]);
+				for (int k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
 					pairI_[k] = i;
+					// the periodic image of j next to i, in periods (shiftOf's rint, kept until the next build: needsRebuild
+					// rebuilds before a pair's separation could reach half a period, where it would change)
+					const int j = pairJ_[k];
+					if (grid_.periodic) {
+						image_[3 * k]     = int(rint((s.x[i] - s.x[j]) / grid_.L[0]));
+						image_[3 * k + 1] = int(rint((s.y[i] - s.y[j]) / grid_.L[1]));
+						image_[3 * k + 2] = int(rint((s.z[i] - s.z[j]) / grid_.L[2]));
+					} else
+						image_[3 * k] = image_[3 * k + 1] = image_[3 * k + 2] = 0;
+				}
 			}
 
 			// carry the histories of the contacts in progress
@@ -417,6 +465,24 @@ namespace {
 			for (std::size_t k = 0; k < m; ++k)
 				rev_[fill[pairJ_[k]]++] = int(k);
 
+			// the threads' ranges of spheres, contiguous in index, about m / parts pairs each; a pair whose j lies past
+			// its i's range is crossing (the flows number spheres in spatial order, so few are)
+			bound_.assign(parts + 1, n_);
+			for (int t = 0, i = 0; t < parts; ++t) {
+				while (i < n_ && std::size_t(pairStart_[i]) * parts < m * std::size_t(t)) ++i;
+				bound_[t] = t == 0 ? 0 : i;
+			}
+			crossStart_.resize(n_), revCross_.resize(n_);
+			for (int t = 0; t < parts; ++t)
+				for (int i = bound_[t]; i < bound_[t + 1]; ++i) {
+					int k = pairStart_[i];
+					while (k < pairStart_[i + 1] && pairJ_[k] < bound_[t + 1]) ++k;
+					crossStart_[i] = k;
+					int r = revStart_[i];
+					while (r < revStart_[i + 1] && pairI_[rev_[r]] < bound_[t]) ++r;
+					revCross_[i] = r;
+				}
+
 			built_ = true;
 			old_   = HostPairs {};
 			++timings_.rebuilds;
@@ -431,27 +497,103 @@ namespace {
 			return h;
 		}
 
-		// One step of every candidate pair and plane contact; per-sphere totals into f (6n, SoA).
-		// One step of the pairs on one thread: each pair's force goes to both its spheres as it is computed (in
-		// increasing pair index: gatherBody's order, so the two-phase path and the GPU give the same bits), without
-		// storing the torques of every pair and reading them back. Into f (6n, SoA), zeroed first.
-		void fusedPairs(double* f)
+		// The pairs' forces summed per sphere into f (6n, SoA), in increasing pair index for every sphere: the order of a
+		// serial loop that adds each pair's force to both its spheres as it is made, which gatherBody (the GPU) keeps too,
+		// so one thread, several and the GPU give the same bits. With several threads each takes a range of spheres
+		// (bound_): pairs crossing into a later range are stepped first, apart; then each thread adds, for each of its
+		// spheres, the crossing pairs from earlier ranges (they have the lowest indices among its pairs), steps its own
+		// pairs adding as it goes (no other thread touches these spheres), and adds its spheres' pairs crossing out (the
+		// highest indices: j is sorted within a sphere's pairs).
+		void pairForces(double* f)
+		{
+			const int parts = int(bound_.size()) - 1;
+			if (parts == 1) {
+				std::fill(f, f + 6 * std::size_t(n_), 0.);
+				ownPairs(f, 0, n_);
+				return;
+			}
+#pragma omp parallel for schedule(static, 1) num_threads(threads_)
+			for (int t = 0; t < parts; ++t)
+				crossingPairs(bound_[t], bound_[t + 1]);
+#pragma omp parallel for schedule(static, 1) num_threads(threads_)
+			for (int t = 0; t < parts; ++t) {
+				const PairArrays p = pairs();
+				const int        n = n_, lo = bound_[t], hi = bound_[t + 1];
+				for (int q = lo; q < hi; ++q) {
+					V3 force = zero3(), torque = zero3();
+					for (int r = revStart_[q]; r < revCross_[q]; ++r) {
+						const int k = rev_[r];
+						if (p.inContact[k])
+							force = force + V3 { p.force[0][k], p.force[1][k], p.force[2][k] }, torque = torque + V3 { p.torque2[0][k], p.torque2[1][k], p.torque2[2][k] };
+					}
+					f[q] = force.x, f[n + q] = force.y, f[2 * n + q] = force.z, f[3 * n + q] = torque.x, f[4 * n + q] = torque.y, f[5 * n + q] = torque.z;
+				}
+				ownPairs(f, lo, hi);
+				for (int q = lo; q < hi; ++q)
+					for (int k = crossStart_[q]; k < pairStart_[q + 1]; ++k)
+						if (p.inContact[k]) {
+							f[q] = f[q] - p.force[0][k], f[n + q] = f[n + q] - p.force[1][k], f[2 * n + q] = f[2 * n + q] - p.force[2][k];
+							f[3 * n + q] = f[3 * n + q] + p.torque1[0][k], f[4 * n + q] = f[4 * n + q] + p.torque1[1][k], f[5 * n + q] = f[5 * n + q] + p.torque1[2][k];
+						}
+			}
+		}
+
+		// The periodic shift of pair k's second sphere, from the images found at the build.
+		V3 pairShift(long k) const
+		{
+			const int* im = image_.data() + 3 * k;
+			return { grid_.L[0] * double(im[0]), grid_.L[1] * double(im[1]), grid_.L[2] * double(im[2]) };
+		}
+		V3 shiftOrZero(long k) const { return grid_.periodic ? pairShift(k) : zero3(); }
+
+		// Candidate k (owned by sphere i, packed at a) was apart at the last step and still is: YADE's distance test on
+		// the packed positions, which most candidates end at.
+		bool staysApartPacked(long k, const double* a) const
+		{
+			if (inContact_[k]) return false;
+			const double* b = packed_.data() + 4 * std::size_t(pairJ_[k]);
+			return staysApart({ a[0], a[1], a[2] }, a[3], { b[0], b[1], b[2] }, b[3], shiftOrZero(k));
+		}
+
+		// Spheres lo .. hi-1: their pairs within the range stepped in increasing index, each force added to both spheres.
+		void ownPairs(double* f, int lo, int hi)
 		{
 			const SphereArrays s  = spheres();
 			const PairArrays   p  = pairs();
 			const int          n  = n_;
-			const long         m  = long(pairJ_.size());
 			const double       dt = settings_.dt;
-			std::fill(f, f + 6 * std::size_t(n), 0.);
-			for (long k = 0; k < m; ++k) {
-				if (staysApartPacked(k)) continue;
-				PairForces r;
-				if (!pairStepStored(settings_.law, dt, grid_, s, p, int(k), r)) continue; // forces kept for contacts() (stress, diagnostics)
-				const int i = pairI_[k], j = pairJ_[k];
-				f[j] = f[j] + r.force.x, f[n + j] = f[n + j] + r.force.y, f[2 * n + j] = f[2 * n + j] + r.force.z;
-				f[3 * n + j] = f[3 * n + j] + r.torque2.x, f[4 * n + j] = f[4 * n + j] + r.torque2.y, f[5 * n + j] = f[5 * n + j] + r.torque2.z;
-				f[i] = f[i] - r.force.x, f[n + i] = f[n + i] - r.force.y, f[2 * n + i] = f[2 * n + i] - r.force.z;
-				f[3 * n + i] = f[3 * n + i] + r.torque1.x, f[4 * n + i] = f[4 * n + i] + r.torque1.y, f[5 * n + i] = f[5 * n + i] + r.torque1.z;
+			for (int i = lo; i < hi; ++i) {
+				const double*   a  = packed_.data() + 4 * std::size_t(i);
+				const SphereKin b1 = sphereKin(s, i);
+				for (int k = pairStart_[i]; k < crossStart_[i]; ++k) {
+					if (staysApartPacked(k, a)) continue;
+					const int  j = pairJ_[k];
+					PairForces r;
+					if (!pairStepOf(settings_.law, dt, b1, sphereKin(s, j), shiftOrZero(k), p, k, r)) continue; // forces kept for contacts()
+					f[j] = f[j] + r.force.x, f[n + j] = f[n + j] + r.force.y, f[2 * n + j] = f[2 * n + j] + r.force.z;
+					f[3 * n + j] = f[3 * n + j] + r.torque2.x, f[4 * n + j] = f[4 * n + j] + r.torque2.y, f[5 * n + j] = f[5 * n + j] + r.torque2.z;
+					f[i] = f[i] - r.force.x, f[n + i] = f[n + i] - r.force.y, f[2 * n + i] = f[2 * n + i] - r.force.z;
+					f[3 * n + i] = f[3 * n + i] + r.torque1.x, f[4 * n + i] = f[4 * n + i] + r.torque1.y, f[5 * n + i] = f[5 * n + i] + r.torque1.z;
+				}
+			}
+		}
+
+		// Spheres lo .. hi-1: their pairs crossing into a later range, stepped with forces and torques stored.
+		void crossingPairs(int lo, int hi)
+		{
+			const SphereArrays s  = spheres();
+			const PairArrays   p  = pairs();
+			const double       dt = settings_.dt;
+			for (int i = lo; i < hi; ++i) {
+				const double*   a  = packed_.data() + 4 * std::size_t(i);
+				const SphereKin b1 = sphereKin(s, i);
+				for (int k = crossStart_[i]; k < pairStart_[i + 1]; ++k) {
+					if (staysApartPacked(k, a)) continue;
+					PairForces r;
+					if (!pairStepOf(settings_.law, dt, b1, sphereKin(s, pairJ_[k]), shiftOrZero(k), p, k, r)) continue;
+					for (int c = 0; c < 3; ++c)
+						p.torque1[c][k] = (&r.torque1.x)[c], p.torque2[c][k] = (&r.torque2.x)[c];
+				}
 			}
 		}
 
@@ -468,36 +610,17 @@ namespace {
 				e[0] = st[q], e[1] = st[n_ + q], e[2] = st[2 * n_ + q], e[3] = radius_[q];
 			}
 		}
-		// Candidate k was apart at the last step and still is (pairStepStored would return false at once, reading more).
-		bool staysApartPacked(long k) const
-		{
-			if (inContact_[k]) return false;
-			const double* a  = packed_.data() + 4 * std::size_t(pairI_[k]);
-			const double* b  = packed_.data() + 4 * std::size_t(pairJ_[k]);
-			const V3      pa = { a[0], a[1], a[2] }, pb = { b[0], b[1], b[2] };
-			return staysApart(pa, a[3], pb, b[3], shiftBetween(grid_, pa.x, pa.y, pa.z, pb.x, pb.y, pb.z));
-		}
 
 		void contactStep(double* f)
 		{
-			const SphereArrays s = spheres();
-			const PairArrays   p = pairs();
-			const long         m = long(pairJ_.size());
+			const SphereArrays s  = spheres();
 			const double       dt = settings_.dt;
 			pack();
-			if (par_) {
-#pragma omp parallel for schedule(static) num_threads(threads_)
-				for (long k = 0; k < m; ++k)
-					if (!staysApartPacked(k)) pairKernelBody(settings_.law, dt, grid_, s, p, int(k));
-			} else
-				fusedPairs(f);
+			pairForces(f);
 			const int np = int(planes_.size());
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int q = 0; q < n_; ++q) {
-				V3 force, torque;
-				if (par_) gatherBody(p, pairStart_.data(), revStart_.data(), rev_.data(), q, force, torque);
-				else
-					force = { f[q], f[n_ + q], f[2 * n_ + q] }, torque = { f[3 * n_ + q], f[4 * n_ + q], f[5 * n_ + q] };
+				V3 force = { f[q], f[n_ + q], f[2 * n_ + q] }, torque = { f[3 * n_ + q], f[4 * n_ + q], f[5 * n_ + q] };
 				const SphereKin b = sphereKin(s, q);
 				for (int w = 0; w < np; ++w) {
 					const std::size_t e = std::size_t(w) * n_ + q;

@@ -581,14 +581,16 @@ TEST(Fields, StabilizerTableGivesTheSameBitsWhateverRangeItSpans)
 	EXPECT_EQ(tableAt(narrow.data(), int(narrow.size()), z0, firstNarrow, dz, std::nan("")), narrow.front());
 }
 
-TEST(Threads, OneAndTwoThreadsGiveTheSameBits)
+TEST(Threads, OneTwoAndThreeThreadsGiveTheSameBits)
 {
-	// above 4000 spheres two threads take the two-phase path (pairs, then each sphere gathers its pairs' forces),
-	// one thread the fused one (each pair's force added to both spheres as it is made): the same order of sums,
-	// so the same bits, here over 300 resident steps of a settled bed under gravity on a fixed plane
+	// with several threads (above 2000 spheres) each steps the pairs of a range of spheres, those crossing into a later
+	// range stepped first and added in their place; one thread the fused loop over all pairs: every sphere sums its
+	// pairs in increasing pair index either way, so the bits are the same, here over 300 resident steps of a settled
+	// bed under gravity on a fixed plane. The bed's spheres are numbered at random (not in spatial order, as the flows
+	// number them), so most pairs cross, some of them past the next range: three threads (on two cores) test that.
 	const bench::Bed b = settledBed(4500, 2);
 	std::vector<std::vector<double>> states;
-	for (int threads : { 1, 2 }) {
+	for (int threads : { 1, 2, 3 }) {
 		auto sys = makeCpuSystem(threads);
 		sys->configure(bench::paperSettings(b, 3e-6, 2e-4));
 		sys->setParticles(b.particles());
@@ -601,4 +603,5 @@ TEST(Threads, OneAndTwoThreadsGiveTheSameBits)
 		states.emplace_back(sys->hostState(), sys->hostState() + 9 * b.size());
 	}
 	EXPECT_EQ(states[0], states[1]);
+	EXPECT_EQ(states[0], states[2]);
 }
