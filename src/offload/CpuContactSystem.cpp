@@ -329,8 +329,7 @@ namespace {
 		}
 
 		// threads only where there is enough work: on a loaded machine idle OpenMP threads cost more than they give. At
-		// 4132 spheres two threads ran 1.5x one on a bed (benchmarks/cpu, 2026-12-17), but flow (a) at reduced size (3701)
-		// only 1.06x (3.44 against 3.24 M particle-steps/s): there the gather and the threads' start-ups eat the gain.
+		// 4132 spheres two threads ran 1.6x one on a bed (benchmarks/cpu, 2026-12-18: 10.8 against 6.87 M particle-steps/s).
 		bool par_ = false;
 		void checkAndBuild()
 		{
