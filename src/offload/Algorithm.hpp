@@ -235,16 +235,6 @@ SEGFORCE_HD CellRange cellDisplacement(const SphereArrays& s, const int* order, 
 	return r;
 }
 
-// Range of D over z-slab cz (all cells of that grid row in z).
-SEGFORCE_HD CellRange slabDisplacement(const Grid& g, const CellRange* ranges, int cz)
-{
-	CellRange r = emptyRange();
-	for (int cy = 0; cy < g.n[1]; ++cy)
-		for (int cx = 0; cx < g.n[0]; ++cx)
-			widen(r, ranges[cellIndex(g, cx, cy, cz)]);
-	return r;
-}
-
 // Whether some pair from cell c and a cell within two of it may have come closer by skin.
 SEGFORCE_HD bool cellNeedsRebuild(const Grid& g, const CellRange* ranges, int c)
 {
@@ -329,7 +319,7 @@ SEGFORCE_HD void pairKernelBody(const ViscElConstants& c, double dt, const Grid&
 
 // Sum of the pair forces on sphere q in increasing pair index: first the pairs listing it as body 2 (their owners
 // have lower indices), then those it owns (as body 1). The order of a serial loop over the pairs that adds each
-// pair's force to both its spheres at once: the CPU's one-thread path does exactly that, to the same bits.
+// pair's force to both its spheres at once: the CPU path keeps it on any number of threads, to the same bits.
 SEGFORCE_HD void gatherBody(const PairArrays& p, const int* pairStart, const int* revStart, const int* rev, int q, V3& force, V3& torque)
 {
 	V3 f = zero3(), t = zero3();

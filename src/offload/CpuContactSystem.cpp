@@ -237,7 +237,7 @@ namespace {
 			if (!built_) return true;
 			const SphereArrays s     = spheres();
 			const int          cells = int(cellStart_.size()), nz = grid_.n[2];
-			displacementRanges(s, true); // slabs_[z]: the ranges of the build-time z-slabs (slabDisplacement of the cells')
+			displacementRanges(s, true); // slabs_[z]: the ranges of the build-time z-slabs (the union of their cells')
 			int rebuild = 0;
 			for (int a = 0; a < nz && !rebuild; ++a)
 				for (int b = a; b < nz && !rebuild; ++b)
@@ -465,7 +465,7 @@ namespace {
 				rev_[fill[pairJ_[k]]++] = int(k);
 
 			// the threads' ranges of spheres, contiguous in index, about m / parts pairs each; a pair whose j lies past
-			// its i's range is crossing (the flows number spheres in spatial order, so few are)
+			// its i's range is crossing (the flows number spheres in spatial order, so few are at first)
 			bound_.assign(parts + 1, n_);
 			for (int t = 0, i = 0; t < parts; ++t) {
 				while (i < n_ && std::size_t(pairStart_[i]) * parts < m * std::size_t(t)) ++i;
