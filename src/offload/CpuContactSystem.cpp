@@ -139,6 +139,7 @@ namespace {
 		void contacts(std::vector<ContactRecord>& out) override
 		{
 			out.clear();
+			if (!built_) return; // no list for these spheres or settings yet (as the CUDA system): the next step makes it
 			for (int i = 0; i < n_; ++i)
 				for (int k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
 					if (!inContact_[k]) continue;
@@ -244,13 +245,18 @@ namespace {
 					rebuild |= int(slabsNeedRebuild(grid_, slabs_.data(), a, b));
 			if (rebuild) return true;
 			// the pairs' periodic images (image_) hold while no pair's separation along an axis can have reached half a
-			// period: at the build it was below 2 r_max + skin, since then it changed by at most the spread of D
+			// period: at the build it was below c = 2 r_max + skin, since then it changed by less than skin while the
+			// tests below keep the list, so only an axis with 0.5 L - c < skin (a box a little wider than the grid's
+			// minimum 2c) needs a bound of its own: the spread of D along it
 			if (grid_.periodic) {
-				CellRange all = emptyRange();
+				const double c   = 2 * grid_.rMax + grid_.skin;
+				CellRange    all = emptyRange();
 				for (int z = 0; z < nz; ++z)
 					widen(all, slabs_[z]);
-				for (int a = 0; a < 3 && !all.empty; ++a)
-					if (all.hi[a] - all.lo[a] >= 0.45 * grid_.L[a] - 2 * grid_.rMax - grid_.skin) return true;
+				for (int a = 0; a < 3 && !all.empty; ++a) {
+					const double room = 0.5 * grid_.L[a] * (1 - 1e-9) - c; // what a separation may still grow by
+					if (room < grid_.skin && all.hi[a] - all.lo[a] >= room) return true;
+				}
 			}
 			// cells within two of each other lie in slabs within two: when each slab's range against the union of the five
 			// slabs around it stays below skin, so does every cell's against its neighbourhood (a range within a range has

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -229,6 +230,26 @@ TEST(NeighbourList, HistorySurvivesRebuildsBitForBit)
 	const auto d = run(b, 5e-6, 400, 7);
 	for (std::size_t k = 0; k < a.size(); ++k)
 		ASSERT_EQ(a[k], d[k]) << "state entry " << k;
+}
+
+// A periodic cell only a little wider than the grid's minimum (two cells of c = 2 r_max + skin per axis): the pairs'
+// images stay those of the build while the list is kept, so the run matches one rebuilt almost every step, and the
+// list is kept over many steps (a guard on the images that fired whenever c > 0.45 L rebuilt it every step).
+TEST(NeighbourList, NarrowPeriodicCellKeepsItsListAndItsImages)
+{
+	const bench::Bed b    = settledBed(1500, 1);
+	const double     rMax = *std::max_element(b.r.begin(), b.r.end());
+	const double     Lmin = std::min(b.L[0], b.L[1]);
+	const double     skin = 0.47 * Lmin - 2 * rMax; // c = 0.47 L along the narrow axis
+	ASSERT_GT(skin, 1e-3);
+	long       rebuildsSmall = 0, rebuildsWide = 0;
+	const auto a = run(b, 5e-6, 400, 400, &rebuildsSmall);
+	const auto c = run(b, skin, 400, 400, &rebuildsWide);
+	EXPECT_GT(rebuildsSmall, 200);
+	EXPECT_LT(rebuildsWide, 40);
+	ASSERT_EQ(a.size(), c.size());
+	for (std::size_t k = 0; k < a.size(); ++k)
+		ASSERT_EQ(a[k], c[k]) << "state entry " << k;
 }
 
 TEST(NeighbourList, SaveLoadAndSphereSetChangesKeepHistories)
