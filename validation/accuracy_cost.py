@@ -296,8 +296,15 @@ def main(argv=None):
             return None, "not run (a paper-size run takes days on a CPU: run it once with --out %s)" % r["out"]
         return ensure_run(a.build, r["out"], r["flow"], r["args"], r["launcher"])
 
+    # costliest first (particle-steps), so that with --jobs > 1 no long run starts last and leaves the others' cores idle
+    def cost(r):
+        p, _ = make_params(r["flow"], r["args"])
+        return p.estimate_particles() * p.duration / p.time_step
+
+    order = sorted(range(len(runs)), key=lambda i: -cost(runs[i]))
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        done = list(pool.map(go, runs))
+        started = dict(zip(order, pool.map(go, [runs[i] for i in order])))
+    done = [started[i] for i in range(len(runs))]
     refs = {r["flow"]: s for r, (s, _) in zip(runs, done) if r["role"] == "reference" and s}
     rows, ref_rows = [], {}
     for r, (s, status) in zip(runs, done):
