@@ -429,8 +429,9 @@ namespace {
 			state_.reserve(9 * std::size_t(n_)), forces_.reserve(6 * std::size_t(n_));
 			resizeWallArrays();
 			SF_CUDA(cudaStreamSynchronize(stream_));
-			built_ = false;
-			old_   = std::move(kept);
+			built_     = false;
+			hasMotion_ = false; // its per-sphere arrays were the old set's: setMotion() again before advance() (as the CPU)
+			old_       = std::move(kept);
 		}
 
 		void setPlanes(const std::vector<PlaneWall>& planes) override

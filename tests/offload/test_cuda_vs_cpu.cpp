@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 
 using namespace segforce::offload;
@@ -33,7 +34,7 @@ Case makeCase(long n, unsigned seed)
 	for (std::size_t i = 0; i < b.size(); ++i)
 		if (b.kind[i] == 0) b.vx[i] = 2.0 * b.z[i] / top;
 	PlaneWall lid = bench::paperPlane(-1, top - 1e-4);
-	lid.mass = 0.05, lid.applied = -5.0, lid.damping = std::nan("");
+	lid.mass = 0.05, lid.applied = -5.0, lid.damping = 0; // SmoothWall's default (NaN there means 0; setPlanes wants a number)
 	PlaneWall rough = bench::paperPlane(-1, top + 2e-3);
 	rough.tan2Friction = 0.25, rough.vx = 1;
 	c.planes = { lid, rough };
@@ -158,6 +159,52 @@ TEST(CudaVsCpu, ResidentStepsWithFieldsAndLidAgreeBitForBit)
 	cpu2->advance(100, p1), gpu2->advance(100, p2), cpu->advance(100, pc);
 	expectSame(cpu->hostState(), cpu2->hostState(), 9 * now.size(), "state after CPU reload of a GPU checkpoint");
 	expectSame(cpu->hostState(), gpu2->hostState(), 9 * now.size(), "state after GPU reload of a CPU checkpoint");
+}
+
+// What the flows with rough walls, a ForceEngine and NewtonIntegrator's damping add: a rough lid (a layer of wall
+// spheres moving as one rigid body, free along z under an applied force and gravity, driven along x), a constant
+// force on some spheres, damping, and a stabilizer table whose node 0 is not the base's.
+TEST(CudaVsCpu, ResidentStepsWithRoughLidDampingAndForcesAgreeBitForBit)
+{
+	Case        c = makeCase(4000, 14);
+	bench::Bed& b = c.bed;
+	const double      rMax = *std::max_element(b.r.begin(), b.r.end());
+	const std::size_t first = b.size();
+	bench::addWallLayer(b, rMax, b.topOfBed() + rMax + 1e-4, 2, 0.5);
+	c.lrf.layer.resize(b.size(), -1), c.lrf.large.resize(b.size(), 0), c.vps.member.resize(b.size(), 0);
+	c.vps.first = 3, c.vps.z0 -= 3 * c.vps.dz;
+	RigidWall lid;
+	for (std::size_t i = first; i < b.size(); ++i)
+		lid.members.push_back(int(i));
+	lid.mass = 0.05, lid.freeAxes = 4, lid.vel = { 0.5, 0, 0 }, lid.applied = { 0, 0, -5 };
+	Motion m = b.motion({ 0, 0, -9.81 });
+	m.damping = 0.3;
+	m.force.assign(b.size(), { 0, 0, 0 });
+	for (std::size_t i = 0; i < b.size(); i += 7)
+		if (b.kind[i] == 0) m.force[i] = { 1e-4, 0, -2e-4 };
+	auto cpu = makeCpuSystem(0), gpu = cuda();
+	ASSERT_TRUE(gpu);
+	for (ContactSystem* s : { cpu.get(), gpu.get() }) {
+		s->configure(bench::paperSettings(b, 3e-6, 2e-4));
+		s->setParticles(b.particles());
+		s->setMotion(m);
+		s->setPlanes({});
+		s->setFields(&c.lrf, &c.vps);
+		s->setRigidWalls({ lid });
+		b.toState(s->hostState());
+	}
+	std::vector<PlaneWall> pc, pg;
+	std::vector<RigidWall> wc = { lid }, wg = { lid };
+	std::vector<double>    fc, fg;
+	double                 moved = 0;
+	for (int round = 0; round < 4; ++round) {
+		cpu->advance(150, pc, wc, fc), gpu->advance(150, pg, wg, fg);
+		expectSame(cpu->hostState(), gpu->hostState(), 9 * b.size(), "state");
+		ASSERT_EQ(wc[0].displacement.z, wg[0].displacement.z);
+		ASSERT_EQ(wc[0].vel.z, wg[0].vel.z);
+		moved += wc[0].displacement.z;
+	}
+	EXPECT_LT(moved, 0); // the lid came down onto the bed
 }
 
 TEST(CudaVsCpu, OpenSpaceAgrees)
