@@ -9,7 +9,7 @@ second) against log(N) gives the exponent (1 if the cost per sphere does not cha
 error from the scatter about the line.
 
     PYTHONPATH=python:build/python python3 validation/scaling.py [--flow linear-gravity] [--spheres 1e3,3e3,1e4,3e4,1e5,2.7e5]
-        [--threads 1,2] [--gpu] [--duration 0.02] [--jobs 1] [--out results/scaling]
+        [--threads 1,2] [--cpu-path yade|offload] [--gpu] [--duration 0.02] [--jobs 1] [--out results/scaling]
 
 Writes scaling.csv and scaling.png/.pdf into --out; runs live in --out/runs/<tag> and are reused (and resumed).
 Settling a bed of 10^5 spheres takes hours on a CPU: the large sizes are for the GPU (or patience)."""
@@ -63,7 +63,9 @@ def main(argv=None):
     ap.add_argument("--flow", default="linear-gravity")
     ap.add_argument("--spheres", type=lambda s: [int(float(x)) for x in s.split(",")], default=[1000, 3000, 10000, 30000, 100000, 270000])
     ap.add_argument("--threads", type=lambda s: [int(x) for x in s.split(",")], default=[1, 2])
-    ap.add_argument("--gpu", action="store_true", help="also run each size with --gpu (needs a CUDA device)")
+    ap.add_argument("--cpu-path", choices=("yade", "offload"), default="yade",
+                    help="the CPU series' path: YADE's engines, or the offload's resident step on the CPU cores (--offload cpu)")
+    ap.add_argument("--gpu", action="store_true", help="also a GPU series: each size with --gpu (needs a CUDA device)")
     ap.add_argument("--duration", type=float, default=0.02, help="simulated seconds after settling [s]")
     ap.add_argument("--base-args", default="", help="options added to every run (quoted)")
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (their timings then share the machine)")
@@ -74,13 +76,14 @@ def main(argv=None):
     extra = shlex.split(a.base_args)
     d = a.duration
     timing = ["--avg-start", "%g" % (d / 4), "--avg-end", "%g" % d, "--sample", "%g" % (d / 8), "--restart-every", "%g" % d]
-    devices = [("cpu", j, []) for j in a.threads] + ([("gpu", 1, ["--gpu"])] if a.gpu else [])
+    cpu_flag = ["--offload", "cpu"] if a.cpu_path == "offload" else []
+    devices = [("cpu", j, cpu_flag) for j in a.threads] + ([("gpu", 1, ["--gpu"])] if a.gpu else [])
     runs = []
     for n in a.spheres:
         L, W, H = box_for(a.flow, n, extra)
         for dev, j, flag in devices:
             args = ["--size", "smoke", "--L", "%g" % L, "--W", "%g" % W, "--H", "%g" % H] + timing + flag + extra
-            tag = "%s-n%d-%s-j%d" % (a.flow, n, dev, j)
+            tag = "%s-n%d-%s-j%d" % (a.flow, n, dev + ("-offload" if dev == "cpu" and cpu_flag else ""), j)
             runs.append(dict(n=n, box=(L, W, H), device=dev, threads=j, args=args, out=os.path.join(a.out, "runs", tag)))
     os.makedirs(a.out, exist_ok=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
@@ -119,7 +122,7 @@ def main(argv=None):
     ax2.set_ylabel("wall seconds per simulated second")
     for ax in (ax1, ax2):
         ax.legend(fontsize=7)
-    fig.suptitle("flow %s, dt = t_c/50, settling left out" % a.flow, fontsize=9)
+    fig.suptitle("flow %s, dt = t_c/50, settling left out; cpu = %s" % (a.flow, "the offload's step on the CPU cores" if cpu_flag else "YADE's engines"), fontsize=9)
     figure.save(fig, os.path.join(a.out, "scaling"))
     print("wrote %s/scaling.csv, .png, .pdf" % a.out)
 
