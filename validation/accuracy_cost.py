@@ -49,6 +49,7 @@ sys.path.insert(0, HERE)
 
 import figure  # noqa: E402
 from segforce.checkpoint import has_checkpoint  # noqa: E402
+from segforce import results as res  # noqa: E402
 from segforce.flows import make_params  # noqa: E402
 
 KNOBS = ("footprint", "H", "dt", "spin_up", "reassign", "window", "sample", "layer", "k", "threads", "path")
@@ -179,16 +180,32 @@ def plan(a):
     return runs
 
 
+def interior_se(s, run_dir):
+    """{'l': (SE, own), 's': ...} of a summary's interior F: the run's own SE where its series gives one (own), else the
+    looser std sqrt(tau/n) (segforce.stats.standard_error; the map marks it '~'), from summary.json (F_x_se) or, for a
+    summary older than that key, from the run's series.npz; (None, False) where neither exists."""
+    if s is None:
+        return {"l": (None, False), "s": (None, False)}
+    i = s["interior"]
+    if "F_l_se" in i:
+        return {sp: (i["F_%s_se" % sp], bool(i.get("F_%s_se_own" % sp))) for sp in ("l", "s")}
+    e = res.interior_errors_of_run(run_dir) if run_dir else None
+    if not e:
+        return {sp: (i.get("F_%s_sem" % sp), i.get("F_%s_sem" % sp) is not None) for sp in ("l", "s")}
+    return {sp: ((v[0] if math.isfinite(v[0]) else None), v[1]) for sp, v in (("l", e["F_l"]), ("s", e["F_s"]))}
+
+
 def measure(run, s, ref):
     """The CSV row of one finished run (s: its summary) against the reference's summary ref (or None)."""
     i = s["interior"]
     row = dict(flow=run["flow"], knob=run["knob"], setting=run["label"], particles=s["particles"], steps=s["steps"],
                wall_time_s=s["wall_time_s"], settling_wall_time_s=s["settling_wall_time_s"], particle_steps_per_s=s["particle_steps_per_s"],
                threads=int(run["launcher"][1]) if run["launcher"][:1] == ["-j"] else 1)
+    mine, theirs = interior_se(s, run["out"]), interior_se(ref, run.get("ref_out"))
     for sp in ("l", "s"):
-        F, se = i.get("F_" + sp), i.get("F_%s_sem" % sp)
-        row["F_" + sp], row["F_%s_sem" % sp] = F, se
-        rF, rse = (ref["interior"].get("F_" + sp), ref["interior"].get("F_%s_sem" % sp)) if ref else (None, None)
+        F, (se, own) = i.get("F_" + sp), mine[sp]
+        row["F_" + sp], row["F_%s_sem" % sp], row["F_%s_sem_own" % sp] = F, se, own
+        rF, rse = (ref["interior"].get("F_" + sp), theirs[sp][0]) if ref else (None, None)
         bias = F - rF if F is not None and rF is not None and run["role"] != "reference" else None
         row["F_%s_bias" % sp] = bias
         row["F_%s_bias_sigma" % sp] = math.hypot(se, rse) if se is not None and rse is not None and bias is not None else None
@@ -199,7 +216,7 @@ def measure(run, s, ref):
 
 
 COLS = ("flow", "knob", "setting", "particles", "steps", "wall_time_s", "settling_wall_time_s", "particle_steps_per_s", "threads", "jobs",
-        "F_l", "F_l_sem", "F_l_bias", "F_l_bias_sigma", "F_l_error", "F_l_error_floor", "F_s", "F_s_sem", "F_s_bias", "F_s_bias_sigma",
+        "F_l", "F_l_sem", "F_l_sem_own", "F_l_bias", "F_l_bias_sigma", "F_l_error", "F_l_error_floor", "F_s", "F_s_sem", "F_s_sem_own", "F_s_bias", "F_s_bias_sigma",
         "F_s_error", "F_s_error_floor", "status")
 
 
@@ -212,6 +229,11 @@ def pareto(rows, key="F_l_error"):
             front.append(k)
             best = err
     return front
+
+
+def se_of(r, sp):
+    """A row's SE of F_sp as the table prints it: '~' before a loose one."""
+    return ("" if r.get("F_%s_sem_own" % sp) or r.get("F_%s_sem" % sp) is None else "~") + _fmt(r.get("F_%s_sem" % sp))
 
 
 def _fmt(x, f="%.3f"):
@@ -233,7 +255,10 @@ def write_outputs(out, rows, ref_rows):
         total = _fmt(r["F_l_error"]) if r["F_l_error"] is not None else ">= " + _fmt(r["F_l_error_floor"]) if r["F_l_error_floor"] is not None else "n/a"
         md.append("| %s | %s | %s | %d | %.0f | %s | %s ± %s | %s ± %s | %s | %s ± %s |"
                   % (r["flow"], r["knob"], r["setting"], r["particles"], r["wall_time_s"], _fmt(r["particle_steps_per_s"] and r["particle_steps_per_s"] / 1e6, "%.2f"),
-                     _fmt(r["F_l"]), _fmt(r["F_l_sem"]), _fmt(r["F_l_bias"]), _fmt(r["F_l_bias_sigma"]), total, _fmt(r["F_s"]), _fmt(r["F_s_sem"])))
+                     _fmt(r["F_l"]), se_of(r, "l"), _fmt(r["F_l_bias"]), _fmt(r["F_l_bias_sigma"]), total, _fmt(r["F_s"]), se_of(r, "s")))
+    md.append("")
+    md.append("SE: the run's own standard error of its interior mean (segforce.stats); ~: the series is too short to trust that "
+              "(fewer than 20 independent samples), so the looser std sqrt(tau/n), right on average and +-40 % from run to run.")
     with open(os.path.join(out, "accuracy_cost.md"), "w") as fh:
         fh.write("\n".join(md) + "\n")
     plt = figure._plt()
@@ -255,7 +280,7 @@ def write_outputs(out, rows, ref_rows):
             ax.legend(fontsize=7)
         ax.set_xlabel("wall time per run [s]")
         ax.set_ylabel(r"error of interior $\hat F_l$")
-        ax.set_title("flow %s: $\\sqrt{SE^2 + bias^2}$ (open: |bias|, the run has no SE)\n%s" % (flow, ref_rows.get(flow, {}).get("setting", "no reference")),
+        ax.set_title("flow %s: $\\sqrt{SE^2 + bias^2}$ (SE: own, or std$\\sqrt{\\tau/n}$ where the series is short; open: |bias|, no SE)\n%s" % (flow, ref_rows.get(flow, {}).get("setting", "no reference")),
                      fontsize=7)
     figure.save(fig, os.path.join(out, "accuracy_cost"))
 
@@ -306,6 +331,9 @@ def main(argv=None):
         started = dict(zip(order, pool.map(go, [runs[i] for i in order])))
     done = [started[i] for i in range(len(runs))]
     refs = {r["flow"]: s for r, (s, _) in zip(runs, done) if r["role"] == "reference" and s}
+    ref_dirs = {r["flow"]: r["out"] for r in runs if r["role"] == "reference"}
+    for r in runs:
+        r["ref_out"] = ref_dirs.get(r["flow"])
     rows, ref_rows = [], {}
     for r, (s, status) in zip(runs, done):
         row = measure(r, s, refs.get(r["flow"])) if s else dict(flow=r["flow"], knob=r["knob"], setting=r["label"])

@@ -178,12 +178,43 @@ def reliability(rows):
     return out
 
 
+def interior_layers(rows):
+    """(mask of the interior layers: off the walls, with both forces, within the model's range of I; how many were left
+    out for I alone). The layers of every interior mean."""
+    inner = ~rows["touches_wall"] & np.isfinite(rows["F_l"]) & np.isfinite(rows["F_s"])
+    return inner & rows["model_in_range"], int((inner & ~rows["model_in_range"]).sum())
+
+
+def interior_error(values, layers):
+    """(mean_error's estimate, se, own) of the mean of the per-sample interior means of a force's series (values: per
+    layer, per sample; layers: indices). se is mean_error's own SE where it gives one (own = True), else the looser
+    std sqrt(tau/n) of stats.standard_error with the tau it measured (own = False; NaN where there is no tau either)."""
+    x = stats.profile_mean_series(values, layers)
+    e = stats.mean_error(x)
+    std = float(np.std(x, ddof=1)) if len(x) > 1 else math.nan
+    se, own = stats.standard_error(e.sem, std, e.tau, len(x))
+    return e, float(se), bool(own)
+
+
+def interior_errors_of_run(run_dir):
+    """{'F_l': (se, own), 'F_s': ...} of a finished run's interior means, from its summary.json and series.npz (for
+    summaries written before interior_means kept F_x_se); None without a series."""
+    path = os.path.join(run_dir, "series.npz")
+    if not os.path.exists(path):
+        return None
+    with open(os.path.join(run_dir, "summary.json")) as fh:
+        rows = rows_of(json.load(fh))
+    z = np.load(path)
+    layers = np.nonzero(interior_layers(rows)[0])[0]
+    return {sp: interior_error(z[sp], layers)[1:] for sp in ("F_l", "F_s")}
+
+
 def interior_means(rows, series=None):
     """Means over the interior layers; with series (LayerRestoringForce.series()), the standard errors of the DEM
-    means, from the series of the per-sample interior means (which carries the layers' correlation with each other)."""
-    inner = ~rows["touches_wall"] & np.isfinite(rows["F_l"]) & np.isfinite(rows["F_s"])
-    excluded = int((inner & ~rows["model_in_range"]).sum())
-    inner &= rows["model_in_range"]
+    means, from the series of the per-sample interior means (which carries the layers' correlation with each other):
+    F_x_sem where the series is long enough to trust (else None and the reason), F_x_se always where a tau exists
+    (F_x_sem, or the looser std sqrt(tau/n): F_x_se_own false)."""
+    inner, excluded = interior_layers(rows)
     if not inner.any():
         return {"layers": 0, "out_of_model_range": excluded, "I_min": model.FIT_I_MIN}
     out = {"layers": int(inner.sum()), "out_of_model_range": excluded, "I_min": model.FIT_I_MIN}
@@ -196,8 +227,9 @@ def interior_means(rows, series=None):
         layers = np.nonzero(inner)[0]
         for sp in ("l", "s"):
             values = series.get("F_" + sp, [])
-            e = stats.mean_error(stats.profile_mean_series(values, layers)) if len(values) >= len(rows["z"]) else None
+            e, se, own = interior_error(values, layers) if len(values) >= len(rows["z"]) else (None, math.nan, False)
             out["F_%s_sem" % sp] = e.sem if e and math.isfinite(e.sem) else None
+            out["F_%s_se" % sp], out["F_%s_se_own" % sp] = (se if math.isfinite(se) else None), own
             out["F_%s_tau" % sp] = e.tau if e and math.isfinite(e.tau) else None
             out["F_%s_sem_reason" % sp] = e.reason if e else "no time series recorded"
             b = stats.blocking_error(stats.profile_mean_series(values, layers)) if e else None

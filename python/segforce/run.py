@@ -424,8 +424,10 @@ class Run:
         if why:
             self.log(why)
         inner = summary["interior"]
-        self.log("interior layers (%d): DEM F_l = %s +- %s, F_s = %s +- %s (standard errors); model F_l = %s, F_s = %s; cos(theta) = %g"
-                 % (inner.get("layers", 0), _f(inner.get("F_l")), _f(inner.get("F_l_sem")), _f(inner.get("F_s")), _f(inner.get("F_s_sem")),
+        se = lambda sp: ("" if inner.get("F_%s_se_own" % sp, True) or inner.get("F_%s_se" % sp) is None else "~") + _f(inner.get("F_%s_se" % sp))
+        self.log("interior layers (%d): DEM F_l = %s +- %s, F_s = %s +- %s (standard errors; ~: the series is too short for its own, "
+                 "std sqrt(tau/n) instead); model F_l = %s, F_s = %s; cos(theta) = %g"
+                 % (inner.get("layers", 0), _f(inner.get("F_l")), se("l"), _f(inner.get("F_s")), se("s"),
                     _f(inner.get("model_F_l")), _f(inner.get("model_F_s")), summary["cos_theta"]))
         if summary["unreliable_layers"]:
             self.log("unreliable layers (summary.json's unreliable_layers says why): %s" % ", ".join(str(u["layer"]) for u in summary["unreliable_layers"]))

@@ -19,8 +19,8 @@ def ar1(a, n, rng):
     return x * math.sqrt(1 - a * a)
 
 
-def table(n_samples=400, N_l=30, N_s=240, gdot=None, flow="linear-gravity", seed=1, series=True):
-    """layer_table of 6 layers of 2.5 d_l (plausible fields), with AR(1) series of coefficient 0.5 around 1.2 / 0.8."""
+def table(n_samples=400, N_l=30, N_s=240, gdot=None, flow="linear-gravity", seed=1, series=True, a=0.5):
+    """layer_table of 6 layers of 2.5 d_l (plausible fields), with AR(1) series of coefficient a around 1.2 / 0.8."""
     p, _ = make_params(flow, ["--size", "smoke"])
     n = 6
     z = (np.arange(n) + 0.5) * 2.5 * D
@@ -29,8 +29,8 @@ def table(n_samples=400, N_l=30, N_s=240, gdot=None, flow="linear-gravity", seed
     fields = dict(z=z, samples=n_samples, u=one, u_std=0 * one, gdot=g, gdot_std=5 * one, dgdz=0 * one, p=100 * one,
                   p_std=0 * one, dpdz=-1000 * 0.6 * 9.81 * one, c_l=0.5 * one, c_l_std=0 * one, phi=0.6 * one)
     rng = np.random.default_rng(seed)
-    Fl = [1.2 + 0.3 * ar1(0.5, n_samples, rng) for _ in range(n)]
-    Fs = [0.8 + 0.3 * ar1(0.5, n_samples, rng) for _ in range(n)]
+    Fl = [1.2 + 0.3 * ar1(a, n_samples, rng) for _ in range(n)]
+    Fs = [0.8 + 0.3 * ar1(a, n_samples, rng) for _ in range(n)]
     Nl = N_l * one if np.isscalar(N_l) else np.asarray(N_l, float)
     for i in range(n):
         if Nl[i] == 0:
@@ -72,6 +72,47 @@ class Errors(unittest.TestCase):
         self.assertTrue(0.6 < ratio < 1.5, ratio)
         b = stats.blocking_error(np.mean([ser["F_s"][i] for i in layers], axis=0))
         self.assertEqual(inner["F_s_sem_blocking"], b.sem if b.reliable else None)
+
+    def test_a_short_correlated_series_gets_the_loose_error(self):
+        # AR(1) of coefficient 0.9 over 100 samples: ~5 independent samples, too few for the own estimate. F_x_se is
+        # then std sqrt(tau/n) of the interior mean series, and right on average over seeds (the exact SE of the mean
+        # of 4 independent AR(1) layers: 0.3 sqrt((1 + a)/(1 - a) / n) / 2, to O(1/n))
+        ratios = []
+        for seed in range(1, 31):
+            rows, ser = table(n_samples=100, a=0.9, seed=seed)
+            inner = results.interior_means(rows, ser)
+            layers = np.nonzero(results.interior_layers(rows)[0])[0]
+            x = np.mean([ser["F_l"][i] for i in layers], axis=0)
+            e = stats.mean_error(x)
+            if inner["F_l_sem"] is not None:
+                continue
+            self.assertFalse(inner["F_l_se_own"])
+            self.assertAlmostEqual(inner["F_l_se"], np.std(x, ddof=1) * math.sqrt(max(e.tau, 1) / len(x)), places=12)
+            ratios.append(inner["F_l_se"] / (0.3 * math.sqrt(19 / 100) / math.sqrt(len(layers))))
+        self.assertGreater(len(ratios), 20)  # refused in most seeds
+        self.assertTrue(0.6 < np.mean(ratios) < 1.3, np.mean(ratios))
+        # where the own estimate exists, F_x_se is it
+        rows, ser = table()
+        inner = results.interior_means(rows, ser)
+        self.assertEqual(inner["F_l_se"], inner["F_l_sem"])
+        self.assertTrue(inner["F_l_se_own"])
+
+    def test_the_errors_of_a_finished_run_come_back_from_its_files(self):
+        import json
+        import os
+        import tempfile
+        rows, ser = table(n_samples=100, a=0.9, seed=3)
+        inner = results.interior_means(rows, ser)
+        with tempfile.TemporaryDirectory() as d:
+            layers = [{c: (None if isinstance(rows[c][i], float) and math.isnan(rows[c][i]) else rows[c][i].item() if hasattr(rows[c][i], "item") else rows[c][i])
+                       for c in results.COLUMNS} for i in range(len(rows["z"]))]
+            with open(os.path.join(d, "summary.json"), "w") as fh:
+                json.dump({"layers": layers}, fh)
+            np.savez(os.path.join(d, "series.npz"), t=np.array(ser["t"]), F_l=np.array(ser["F_l"]), F_s=np.array(ser["F_s"]))
+            back = results.interior_errors_of_run(d)
+        self.assertAlmostEqual(back["F_l"][0], inner["F_l_se"], places=12)
+        self.assertEqual(back["F_l"][1], inner["F_l_se_own"])
+        self.assertAlmostEqual(back["F_s"][0], inner["F_s_se"], places=12)
 
     def test_few_samples_give_no_error_and_say_why(self):
         rows, ser = table(n_samples=7)
