@@ -322,11 +322,7 @@ def main(argv=None):
         return ensure_run(a.build, r["out"], r["flow"], r["args"], r["launcher"])
 
     # costliest first (particle-steps), so that with --jobs > 1 no long run starts last and leaves the others' cores idle
-    def cost(r):
-        p, _ = make_params(r["flow"], r["args"])
-        return p.estimate_particles() * p.duration / p.time_step
-
-    order = sorted(range(len(runs)), key=lambda i: -cost(runs[i]))
+    order = sorted(range(len(runs)), key=lambda i: -figure.particle_steps(runs[i]["flow"], runs[i]["args"]))
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
         started = dict(zip(order, pool.map(go, [runs[i] for i in order])))
     done = [started[i] for i in range(len(runs))]

@@ -70,10 +70,15 @@ def run_dir(root, size, flow, extra):
     return os.path.join(root, "runs", tag)
 
 
-def estimated_cost(size, flow, extra):
-    """Particle-steps of a run (its bed's particles times its steps): the measure of its cost."""
-    p, _ = make_params(flow, ["--size", size] + list(extra))
+def particle_steps(flow, args):
+    """Particle-steps of a run of flow with these options (its bed's particles times its steps): the measure of its cost."""
+    p, _ = make_params(flow, list(args))
     return p.estimate_particles() * p.duration / p.time_step
+
+
+def estimated_cost(size, flow, extra):
+    """particle_steps of a run at a size preset."""
+    return particle_steps(flow, ["--size", size] + list(extra))
 
 
 def _finished(out):
