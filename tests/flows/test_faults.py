@@ -13,6 +13,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import unittest
 
@@ -21,8 +22,9 @@ from resume_common import TINY, launch, run, same_numbers, summary  # noqa: E402
 
 from segforce.checkpoint import CheckpointError, CheckpointStore, has_checkpoint  # noqa: E402
 
-# restart points and samples dense enough that each killed process advances the chain by a few milliseconds only
-RUN = TINY + ["--avg-end", "0.08", "--sample", "0.001", "--restart-every", "0.002"]
+# restart points and samples dense enough that each killed process advances the chain by a few milliseconds only;
+# at most (0.008 s to the first checkpoint, 4 ms a phase kill, 8 ms a kill by the clock) 0.096 s in all: it cannot end
+RUN = TINY + ["--avg-end", "0.1", "--sample", "0.001", "--restart-every", "0.002"]
 KILLS = 20
 SETTLING_KILLS = 3   # the first starts are killed while the bed settles: no checkpoint yet, the resume must refuse
 BRANCHES = (4, 9, 14, 19)  # after these kills a copy of the run is resumed straight to its end and compared
@@ -51,26 +53,35 @@ class Faults(unittest.TestCase):
         env = dict(os.environ, SEGFORCE_TEST_HOOKS=hooks, PYTHONUNBUFFERED="1")
         return subprocess.Popen(launch(*args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
 
-    def kill_at(self, proc, marker, nth, delay):
-        """SIGKILL proc `delay` s after its nth line holding marker (at once after its start if marker is None);
-        returns its output, and whether it had finished first."""
-        lines, seen, t0 = [], 0, time.time()
-        if marker is None:
-            while time.time() - t0 < delay and proc.poll() is None:
-                time.sleep(0.05)
-        else:
+    def kill_at(self, proc, marker, nth, delay, within=False):
+        """SIGKILL proc `delay` s after its nth line holding marker, or (within) `delay` s after its start but no
+        later than its nth such line. Returns its output, and whether it had finished first. A thread reads the
+        output, so that a kill by the clock needs no line to arrive."""
+        lines, reached = [], threading.Event()
+
+        def read():
+            seen = 0
             for line in proc.stdout:
                 lines.append(line)
                 if marker in line:
                     seen += 1
                     if seen == nth:
-                        time.sleep(delay)
-                        break
+                        reached.set()
+            reached.set()  # the output ended: the process is gone or going
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        if within:
+            reached.wait(delay)
+        else:
+            reached.wait()
+            time.sleep(delay)
         finished = proc.poll() is not None
         if not finished:
             proc.send_signal(signal.SIGKILL)
-        rest, _ = proc.communicate(timeout=300)
-        return "".join(lines) + rest, finished and proc.returncode == 0
+        proc.wait(timeout=300)
+        reader.join(timeout=300)
+        return "".join(lines), finished and proc.returncode == 0
 
     def test_kills_at_random_instants(self):
         rnd = random.Random(self.seed)
@@ -84,13 +95,13 @@ class Faults(unittest.TestCase):
             if phase == "settling":
                 proc = self.start(out, "settling=print")
                 log, finished = self.kill_at(proc, "hook: settling", 1, rnd.uniform(0, 4))
-            elif phase == "anywhere":
-                proc = self.start(out, "")
-                log, finished = self.kill_at(proc, None, 1, rnd.uniform(1, 5))
+            elif phase == "anywhere":  # by the clock (start-up, loading, stepping), but before its 4th restart point:
+                proc = self.start(out, "restart-point=print")  # a fast machine must not step the chain to its end
+                log, finished = self.kill_at(proc, "hook: restart-point", 4, rnd.uniform(1, 5), within=True)
             else:  # a stall makes the kill land inside the phase
                 proc = self.start(out, "%s=print,%s=stall:0.3" % (phase, phase))
                 log, finished = self.kill_at(proc, "hook: " + phase, rnd.randint(1, 2), rnd.uniform(0, 0.25))
-            self.assertFalse(finished, "run %d finished before its kill: make RUN longer" % k)
+            self.assertFalse(finished, "run %d (%s) finished before its kill: make RUN longer\n%s" % (k + 1, phase, "\n".join(record)))
             try:
                 d, meta = CheckpointStore(out).current()
                 state = "checkpoint %s at t = %.4f" % (os.path.basename(d), meta["time"])
@@ -102,9 +113,13 @@ class Faults(unittest.TestCase):
                 self.assertIn("holds no checkpoint", msg)
                 refused += 1
             record.append("kill %2d in %-17s -> %s" % (k + 1, phase, state))
+            print(record[-1], flush=True)
             if k == SETTLING_KILLS + 1:  # a run in progress on this directory: a second process must be refused
                 proc = self.start(out, "")
-                time.sleep(0.5)
+                for line in proc.stdout:  # its lock is held from before this line on (no sleep: a loaded machine is slow)
+                    if "resumed " in line:
+                        break
+                self.assertIsNone(proc.poll(), "the first process ended before the second came")
                 rc, msg = run("--resume", out)
                 proc.kill()
                 proc.communicate()
@@ -120,7 +135,6 @@ class Faults(unittest.TestCase):
         rc, log = run("--resume", out)
         self.assertEqual(rc, 0, log[-3000:])
         same_numbers(self, self.ref, summary(out))
-        print("\n".join(record))
         print("%d kills: %d resumes refused (no checkpoint yet), %d copies resumed to the end and the final run: all equal to the "
               "uninterrupted run to the last bit" % (len(phases), refused, resumed_equal), flush=True)
         self.assertEqual(refused, SETTLING_KILLS)
