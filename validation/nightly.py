@@ -1,11 +1,12 @@
 """The nightly validation: the figures that fit the night's budget, the paper's claims checked on them
-(validation/checks.py), drift against the history (validation/drift.py), and a report (validation/report.py).
+(validation/checks.py), drift against the history (validation/drift.py), the hard cases at reduced size
+(tests/hard/test_hard.py: extreme parameters that must stay numerically stable), and a report (validation/report.py).
 
     python3 validation/nightly.py [--size reduced] [--figures fig3,fig8] [--budget-hours 2 --cores 2]
                                   [--ref-run-minutes 10] [--offload cpu|cuda] [--out DIR] [--history FILE] [--dry-run]
 
-(PYTHONPATH=python:build/python). The night passes when every required check passes, no metric drifted and every
-figure could be made; it exits 1 otherwise (2 for bad options). It does not pass or fail on the sum rule, an identity
+(PYTHONPATH=python:build/python). The night passes when every required check passes, no metric drifted, every
+figure could be made and every hard case passed; it exits 1 otherwise (2 for bad options). It does not pass or fail on the sum rule, an identity
 of the restoring force's bookkeeping. Writes into --out (default results/nightly/<date>): report.html (self-contained),
 report.json, the figures and their runs; appends the night to --history (default validation/reports/history.jsonl).
 
@@ -20,9 +21,12 @@ paper-size night on a GPU machine: --size paper --offload cuda (= --gpu) --cores
 --dry-run prints the plan and its estimate and stops.
 """
 import argparse
+import concurrent.futures
 import datetime
+import json
 import os
 import platform
+import shutil
 import socket
 import subprocess
 import sys
@@ -36,6 +40,9 @@ import drift  # noqa: E402
 import figure  # noqa: E402
 import report  # noqa: E402
 from segforce import results as res  # noqa: E402
+
+sys.path.insert(0, os.path.join(SRC, "tests", "hard"))
+import test_hard as hard  # noqa: E402  (the hard cases: one list for CI's smoke suite and the night)
 
 # What a night covers first: the controlled flows (the paper's main claims), the natural flows, then concentration,
 # depth-varying c_l, figure 1, and R = 3 (costliest). Figures 2 and 7 cost nothing once 3 and 8 are there.
@@ -102,10 +109,26 @@ def makespan(costs, workers):
     return max(load)
 
 
-def plan(size, figures, budget_h, cores, ref_minutes, known):
-    """(figures, {run label: minutes}, estimated wall minutes). figures None: PRIORITY within the budget."""
+def hard_size(size):
+    """The size the night's hard cases run at: its own, but reduced on a paper-size night (their point is the
+    numerics of extreme parameters, not the box)."""
+    return "smoke" if size == "smoke" else "reduced"
+
+
+def hard_label(case):
+    return "hard/" + case
+
+
+def plan(size, figures, budget_h, cores, ref_minutes, known, hard_cases=(), offload=None):
+    """(figures, {run label: minutes}, estimated wall minutes). figures None: PRIORITY within what the budget leaves
+    after the hard cases (which always run, after the figures' runs)."""
     ref = figure.estimated_cost("reduced", "linear-gravity", [])
     minutes = lambda f, e: known.get(figure.label_of(f, e)) or ref_minutes * figure.estimated_cost(size, f, e) / ref
+    hard_runs = {}
+    for case in hard_cases:
+        flow, args = hard.case_args(case, hard_size(size), offload)
+        hard_runs[hard_label(case)] = known.get(hard_label(case)) or ref_minutes * figure.particle_steps(flow, args) / ref
+    hard_minutes = makespan(hard_runs.values(), cores) if hard_runs else 0.0
 
     def runs_of(figs):
         return {figure.label_of(f, e): minutes(f, e) for fig in figs for f, e in figure.runs_of(fig)}
@@ -114,10 +137,42 @@ def plan(size, figures, budget_h, cores, ref_minutes, known):
         figures = []
         for fig in PRIORITY:
             trial = runs_of(figures + [fig])
-            if makespan(trial.values(), cores) <= MARGIN * 60 * budget_h:
+            if makespan(trial.values(), cores) + hard_minutes <= MARGIN * 60 * budget_h:
                 figures.append(fig)
     runs = runs_of(figures)
-    return figures, runs, makespan(runs.values(), cores)
+    return figures, dict(runs, **hard_runs), makespan(runs.values(), cores) + hard_minutes
+
+
+def run_hard_cases(cases, size, offload, build, out, workers):
+    """Run the hard cases (tests/hard/test_hard.py: each a run that must stay finite, shallow and bounded, and its
+    own outcome) at hard_size(size) on the night's path, `workers` at a time, into out/<case> (fresh each night:
+    they test tonight's build). One row per case: passed, wall seconds, the run's spheres, deepest and mean contact,
+    unreliable layers, and the end of the test's output when it failed."""
+    env = dict(os.environ, SEGFORCE_HARD_SIZE=hard_size(size), SEGFORCE_HARD_OFFLOAD=offload or "", SEGFORCE_HARD_OUT=out,
+               SEGFORCE_BUILD_DIR=build, SEGFORCE_SOURCE_DIR=SRC)
+
+    def one(case):
+        shutil.rmtree(os.path.join(out, case), ignore_errors=True)
+        t0 = time.time()
+        r = subprocess.run([sys.executable, hard.__file__, case], capture_output=True, text=True, env=env)
+        row = {"case": case, "what": hard.CASES[case][2], "passed": r.returncode == 0, "seconds": round(time.time() - t0, 1),
+               "dir": os.path.join(out, case)}
+        try:
+            with open(os.path.join(out, case, "summary.json")) as f:
+                s = json.load(f)
+            c = s["checks"]
+            row.update(particles=s["particles"], wall_time_s=s["wall_time_s"], max_overlap_over_d_s=c["max_overlap_over_d_s"],
+                       mean_overlap_over_d_s=c["mean_overlap_over_d_s"], unreliable_layers=len(s["unreliable_layers"]), layers=len(s["layers"]))
+        except (OSError, ValueError, KeyError):
+            pass
+        if not row["passed"]:
+            row["output"] = (r.stdout + r.stderr)[-3000:]
+        print("  hard case %-10s %s (%.0f s)" % (case, "pass" if row["passed"] else "FAIL", row["seconds"]), flush=True)
+        return row
+
+    os.makedirs(out, exist_ok=True)
+    with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
+        return list(pool.map(one, cases))
 
 
 def main(argv=None):
@@ -130,6 +185,9 @@ def main(argv=None):
                     help="minutes a reduced run of flow (a) takes on one worker (10: the fast path; 60: plain YADE on one core)")
     figure.add_offload_options(ap)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--hard-cases", default="all",
+                    help="the hard cases run after the figures (tests/hard/test_hard.py, at reduced size on a reduced or paper night): "
+                         "all (default), none, or a comma-separated list")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=None, help="default results/nightly/<date>-<size>")
     ap.add_argument("--runs", help="where the runs live (default OUT/runs; point several nights at one to reuse finished runs)")
@@ -144,13 +202,21 @@ def main(argv=None):
             ap.error("unknown figure(s) %s; the figures are %s" % (", ".join(bad), ", ".join(figure.FIGURES)))
     else:
         figs = None
+    if a.hard_cases in ("all", "none"):
+        hard_cases = list(hard.CASES) if a.hard_cases == "all" else []
+    else:
+        hard_cases = [c.strip() for c in a.hard_cases.split(",") if c.strip()]
+        bad = [c for c in hard_cases if c not in hard.CASES]
+        if bad:
+            ap.error("unknown hard case(s) %s; the cases are %s (or all, none)" % (", ".join(bad), ", ".join(hard.CASES)))
     if a.budget_hours <= 0 or a.cores < 1 or a.ref_run_minutes <= 0:
         ap.error("--budget-hours and --ref-run-minutes must be > 0 and --cores >= 1")
     offload = figure.offload_of(a)
     history = drift.load(a.history)
-    figs, run_minutes, estimate = plan(a.size, figs, a.budget_hours, a.cores, a.ref_run_minutes, measured_minutes(history, a.size, offload))
-    print("nightly plan, %s size: %s; %d runs, estimated %.0f min on %d worker(s) (budget %.1f h)"
-          % (a.size, ", ".join(figs) or "nothing fits", len(run_minutes), estimate, a.cores, a.budget_hours))
+    figs, run_minutes, estimate = plan(a.size, figs, a.budget_hours, a.cores, a.ref_run_minutes, measured_minutes(history, a.size, offload),
+                                       hard_cases, offload)
+    print("nightly plan, %s size: %s, %d hard case(s); %d runs, estimated %.0f min on %d worker(s) (budget %.1f h)"
+          % (a.size, ", ".join(figs) or "nothing fits", len(hard_cases), len(run_minutes), estimate, a.cores, a.budget_hours))
     for lab, m in sorted(run_minutes.items(), key=lambda kv: -kv[1]):
         print("  %-45s %6.1f min" % (lab, m))
     if a.dry_run:
@@ -166,7 +232,12 @@ def main(argv=None):
     needed = [run for f in figs for run in figure.runs_of(f)]
     info = figure.ensure_runs(needed, a.size, a.cores, a.build, root, a.seed, offload)
     t_runs = time.time() - t0
+    hard_rows = run_hard_cases(hard_cases, a.size, offload, a.build, os.path.join(out, "hard"), a.cores) if hard_cases else []
+    t_hard = time.time() - t0 - t_runs
     made, failures = [], []
+    for h in hard_rows:
+        if not h["passed"]:
+            failures.append("hard case %s (%s) failed at %s size: see its row's output and %s" % (h["case"], h["what"], hard_size(a.size), h["dir"]))
     if not figs:  # a night that checks nothing must not pass
         failures.append("no figure fits the budget (%.1f h on %d workers at %g min a reference run)" % (a.budget_hours, a.cores, a.ref_run_minutes))
     for fig in figs:
@@ -201,13 +272,15 @@ def main(argv=None):
     commit, dirty = git_commit()
     figs_ok = all(m.get("passed") for m in made)
     minutes = {lab: r["wall_time_s"] / 60 for lab, r in run_rows.items() if r.get("wall_time_s")}  # the runs' own wall time
+    minutes.update({hard_label(h["case"]): h["seconds"] / 60 for h in hard_rows})
     rep = {
         "passed": passed, "date": stamp.isoformat(timespec="seconds"), "commit": commit, "dirty": dirty, "size": a.size,
         "machine": machine(), "versions": versions(made),
         "plan": {"figures": figs, "estimated_minutes": round(estimate, 1), "budget_hours": a.budget_hours, "workers": a.cores,
                  "ref_run_minutes": a.ref_run_minutes, "offload": offload, "runs_dir": root, "history": a.history},
-        "times": {"runs_s": round(t_runs, 1), "total_s": round(time.time() - t0, 1)},
+        "times": {"runs_s": round(t_runs, 1), "hard_cases_s": round(t_hard, 1), "total_s": round(time.time() - t0, 1)},
         "figures": made, "drift": found, "failures": failures,
+        "hard_cases": {"size": hard_size(a.size), "offload": offload, "cases": hard_rows},
         "runs": [{"run": lab, "status": info[lab]["status"], "dir": info[lab]["dir"], "error": info[lab]["error"],
                   "particles": run_rows.get(lab, {}).get("particles"), "samples": run_rows.get(lab, {}).get("samples"),
                   "wall_time_s": run_rows.get(lab, {}).get("wall_time_s")} for lab in sorted(info)],
@@ -216,7 +289,7 @@ def main(argv=None):
     report.write_json(os.path.join(out, "report.json"), rep)
     report.write_html(os.path.join(out, "report.html"), rep)
     drift.append(a.history, {"date": rep["date"], "commit": commit, "dirty": dirty, "machine": rep["machine"], "size": a.size, "gpu": offload == "cuda", "offload": offload,
-                             "figures": figs, "passed": passed, "checks_passed": figs_ok, "drift_ok": not drift.drifted(found), "accepted": a.accept_drift,
+                             "figures": figs, "passed": passed, "checks_passed": figs_ok, "hard_cases_passed": all(h["passed"] for h in hard_rows), "drift_ok": not drift.drifted(found), "accepted": a.accept_drift,
                              "metrics": metrics, "run_minutes": res.clean(minutes), "report": os.path.join(out, "report.html")})
     print("nightly: %s, report in %s" % ("PASS" if passed else "FAIL", os.path.join(out, "report.html")))
     for f in failures:

@@ -1,6 +1,7 @@
 """The nightly end to end on synthetic finished runs (no simulation: a launcher that fails if called stands in for
 YADE): figures made and checked, a self-contained HTML report and a JSON summary, the night appended to the history;
-a night with a planted regression exits non-zero and names the check and the drifted metric."""
+a night with a planted regression exits non-zero and names the check and the drifted metric, and one whose hard case
+fails names the case. One night runs a real hard case at smoke size with the project's build (seconds)."""
 import json
 import os
 import re
@@ -27,13 +28,13 @@ TRUTH = {"linear-gravity": dict(truth_l=lambda z: 1.27 + 0 * z),
          "exponential-gravity": dict(truth_l=lambda z: 2 - 1.5 * (z - 0.2), truth_s=lambda z: 1.5 * (z - 0.2))}
 
 
-def write_runs(root, seed, shift=0.0):
+def write_runs(root, seed, shift=0.0, size="reduced"):
     for i, (flow, kw) in enumerate(TRUTH.items()):
-        s = synthetic.summary(flow, seed=seed + i, **kw)
+        s = synthetic.summary(flow, seed=seed + i, size=size, **kw)
         if flow == "exponential" and shift:
             for l in s["layers"]:
                 l["F_l"] += shift
-        synthetic.write(root, "reduced", flow, [], s)
+        synthetic.write(root, size, flow, [], s)
 
 
 class Nightly(unittest.TestCase):
@@ -48,12 +49,12 @@ class Nightly(unittest.TestCase):
         os.chmod(launcher, stat.S_IRWXU)
         cls.history = os.path.join(cls.tmp.name, "history.jsonl")
 
-    def night(self, name, seed, shift=0.0):
+    def night(self, name, seed, shift=0.0, hard="none", size="reduced", build=None):
         runs = os.path.join(self.tmp.name, name)
-        write_runs(runs, seed, shift)
+        write_runs(runs, seed, shift, size)
         out = os.path.join(self.tmp.name, name + "-out")
-        rc = nightly.main(["--size", "reduced", "--figures", "fig3", "--build", self.build, "--runs", runs, "--out", out,
-                           "--history", self.history])
+        rc = nightly.main(["--size", size, "--figures", "fig3", "--build", build or self.build, "--runs", runs, "--out", out,
+                           "--history", self.history, "--hard-cases", hard])
         with open(os.path.join(out, "report.json")) as f:
             return rc, json.load(f), out
 
@@ -80,24 +81,51 @@ class Nightly(unittest.TestCase):
         for word in ("Versions", "Machine", "Plan and times", "paper"):
             self.assertIn(word, page)
 
-        # a regression: flow (b)'s large particles pushed the wrong way
-        rc, rep, out = self.night("bad", seed=99, shift=-1.0)
+        # a regression: flow (b)'s large particles pushed the wrong way; and a hard case that cannot run (the launcher fails)
+        rc, rep, out = self.night("bad", seed=99, shift=-1.0, hard="R1.2")
         self.assertEqual(rc, 1)
         self.assertFalse(rep["passed"])
         text = "\n".join(rep["failures"])
         self.assertIn("fig3/exponential/signs", text)
         self.assertIn("drift: exponential/interior_F_l", text)
+        self.assertIn("hard case R1.2", text)
+        (row,) = rep["hard_cases"]["cases"]
+        self.assertEqual((row["case"], row["passed"]), ("R1.2", False))
+        self.assertIn("the test launcher was called", row["output"])
         with open(os.path.join(out, "report.html")) as f:
             self.assertIn("FAIL", f.read())
         with open(self.history) as f:
             last = json.loads(f.readlines()[-1])
         self.assertEqual((last["passed"], last["drift_ok"]), (False, False))
 
+    @unittest.skipUnless(os.access(os.path.join(os.environ.get("SEGFORCE_BUILD_DIR", ""), "yade-segforce"), os.X_OK), "needs the build")
+    def test_4_a_hard_case_runs_in_the_night(self):
+        rc, rep, out = self.night("hard", seed=5, hard="R1.2", size="smoke", build=os.environ["SEGFORCE_BUILD_DIR"])
+        self.assertEqual(rc, 0, rep["failures"])
+        (row,) = rep["hard_cases"]["cases"]
+        self.assertEqual((row["case"], row["passed"], rep["hard_cases"]["size"]), ("R1.2", True, "smoke"))
+        self.assertGreater(row["particles"], 100)
+        self.assertLess(row["max_overlap_over_d_s"], 0.05)
+        with open(os.path.join(out, "report.html")) as f:
+            page = f.read()
+        self.assertIn("Hard cases", page)
+        self.assertIn("size ratio 1.2", page)
+        with open(self.history) as f:
+            last = json.loads(f.readlines()[-1])
+        self.assertTrue(last["hard_cases_passed"])
+        self.assertIn("hard/R1.2", last["run_minutes"])
+
     def test_2_the_plan_fits_the_budget(self):
         figs, runs, minutes = nightly.plan("reduced", None, 2.0, 2, 10.0, {})
         self.assertLessEqual(minutes, 120)
         self.assertIn("fig3", figs)
         self.assertNotIn("fig4", figs)  # R = 3 does not fit beside the rest
+        # the hard cases always run, and leave less of the night to the figures
+        figs_h, runs_h, minutes_h = nightly.plan("reduced", None, 2.0, 2, 10.0, {}, list(nightly.hard.CASES), "cpu")
+        self.assertLessEqual(minutes_h, 120)
+        self.assertEqual(sorted(k for k in runs_h if k.startswith("hard/")), sorted("hard/" + c for c in nightly.hard.CASES))
+        self.assertTrue(set(figs_h) <= set(figs))
+        self.assertGreater(minutes_h - minutes, 0)
         figs, runs, minutes = nightly.plan("reduced", None, 2.0, 2, 60.0, {})  # plain YADE: fewer figures, still within the night
         self.assertLessEqual(minutes, 120)
         self.assertTrue(figs)
@@ -108,6 +136,9 @@ class Nightly(unittest.TestCase):
     def test_3_bad_options_are_refused(self):
         with self.assertRaises(SystemExit) as e:
             nightly.main(["--figures", "fig9", "--dry-run", "--history", self.history])
+        self.assertEqual(e.exception.code, 2)
+        with self.assertRaises(SystemExit) as e:
+            nightly.main(["--hard-cases", "R1.2,R9", "--dry-run", "--history", self.history])
         self.assertEqual(e.exception.code, 2)
 
 
