@@ -11,6 +11,10 @@ split in two:
                  2x the footprint and 3x the window; --reference-args), given with its uncertainty
                  sqrt(SE^2 + SE_ref^2); total = sqrt(SE^2 + bias^2) is what one such run is off by, typically.
 The presets themselves (--presets; smoke and reduced by default, paper where its run exists) are marked on the plot.
+--seeds N repeats the base and every knob setting (not the reference, nor the presets) with seeds 1..N (their packings): its row is then the mean over
+the seeds, SE = sd/sqrt(N) from their scatter (the honest error bar: at reduced size one run's own SE understates the
+seed-to-seed spread), the bias that mean's, and the total error what one run of that setting is off by, typically:
+sqrt(sd^2 + bias^2).
 
 Writes into --out: accuracy_cost.csv, accuracy_cost.md (a README-ready table), accuracy_cost.png/.pdf (total
 error of F_l against wall time, the Pareto front of the cheapest runs at each accuracy, the presets marked).
@@ -19,7 +23,7 @@ the map can be stopped and continued; --jobs runs several at a time (their wall 
 CSV says how many ran at once).
 
     PYTHONPATH=python:build/python python3 validation/accuracy_cost.py [--base reduced] [--offload cpu|cuda | --gpu]
-        [--flows linear-gravity,exponential] [--knobs dt,window,...] [--values dt=20,50 --values k=30,300] [--jobs 2]
+        [--flows linear-gravity,exponential] [--knobs dt,window,...] [--values dt=20,50 --values k=30,300] [--seeds 3] [--jobs 2]
         [--out results/accuracy_cost]
 
 --offload / --gpu is the path of every run (base, knobs, reference, presets), as for the other validation drivers;
@@ -177,7 +181,11 @@ def plan(a):
                 continue  # the base run is that preset
             runs.append(dict(flow=flow, knob="preset", label="preset %s" % preset, args=["--size", preset] + path, launcher=[], role="preset",
                              only_if_done=(preset == "paper")))
-    return runs
+    seeded = []
+    for r in runs:  # seed 1 is the flows' default: its run is the one a single-seed map made
+        seeds = range(1, a.seeds + 1) if r["role"] in ("base", "knob") else [1]
+        seeded += [dict(r, seed=k, args=r["args"] + (["--seed", str(k)] if k > 1 else [])) for k in seeds]
+    return seeded
 
 
 def interior_se(s, run_dir):
@@ -195,28 +203,40 @@ def interior_se(s, run_dir):
     return {sp: ((v[0] if math.isfinite(v[0]) else None), v[1]) for sp, v in (("l", e["F_l"]), ("s", e["F_s"]))}
 
 
-def measure(run, s, ref):
-    """The CSV row of one finished run (s: its summary) against the reference's summary ref (or None)."""
-    i = s["interior"]
-    row = dict(flow=run["flow"], knob=run["knob"], setting=run["label"], particles=s["particles"], steps=s["steps"],
-               wall_time_s=s["wall_time_s"], settling_wall_time_s=s["settling_wall_time_s"], particle_steps_per_s=s["particle_steps_per_s"],
+def measure(run, summaries, ref):
+    """The CSV row of one setting (its runs' summaries, one per seed, and their directories run["outs"]) against the
+    reference's summary ref (or None). One seed: its own SE (interior_se). Several: their mean, SE = sd/sqrt(n)."""
+    s = summaries[0]
+    n = len(summaries)
+    mean = lambda xs: sum(xs) / len(xs) if xs else None
+    row = dict(flow=run["flow"], knob=run["knob"], setting=run["label"], seeds=n, particles=s["particles"], steps=s["steps"],
+               wall_time_s=mean([x["wall_time_s"] for x in summaries]), settling_wall_time_s=mean([x["settling_wall_time_s"] for x in summaries]),
+               particle_steps_per_s=mean([x["particle_steps_per_s"] for x in summaries if x["particle_steps_per_s"]]),
                threads=int(run["launcher"][1]) if run["launcher"][:1] == ["-j"] else 1)
-    mine, theirs = interior_se(s, run["out"]), interior_se(ref, run.get("ref_out"))
+    theirs = interior_se(ref, run.get("ref_out"))
+    mine = interior_se(s, run["outs"][0])
     for sp in ("l", "s"):
-        F, (se, own) = i.get("F_" + sp), mine[sp]
-        row["F_" + sp], row["F_%s_sem" % sp], row["F_%s_sem_own" % sp] = F, se, own
+        Fs = [x["interior"].get("F_" + sp) for x in summaries if x["interior"].get("F_" + sp) is not None]
+        if len(Fs) > 1:
+            F = sum(Fs) / len(Fs)
+            sd = math.sqrt(sum((f - F) ** 2 for f in Fs) / (len(Fs) - 1))
+            se, own, spread = sd / math.sqrt(len(Fs)), True, sd
+        else:
+            F, (se, own), spread = summaries[0]["interior"].get("F_" + sp), mine[sp], None
+        row["F_" + sp], row["F_%s_sem" % sp], row["F_%s_sem_own" % sp], row["F_%s_seed_sd" % sp] = F, se, own, spread
         rF, rse = (ref["interior"].get("F_" + sp), theirs[sp][0]) if ref else (None, None)
         bias = F - rF if F is not None and rF is not None and run["role"] != "reference" else None
         row["F_%s_bias" % sp] = bias
         row["F_%s_bias_sigma" % sp] = math.hypot(se, rse) if se is not None and rse is not None and bias is not None else None
-        row["F_%s_error" % sp] = math.hypot(se, bias) if se is not None and bias is not None else se if run["role"] == "reference" else None
+        one_run = spread if spread is not None else se  # what one run scatters by
+        row["F_%s_error" % sp] = math.hypot(one_run, bias) if one_run is not None and bias is not None else se if run["role"] == "reference" else None
         # without its own SE (a series too short to trust) a run is still off by about its bias at least
         row["F_%s_error_floor" % sp] = abs(bias) if row["F_%s_error" % sp] is None and bias is not None else None
     return row
 
 
-COLS = ("flow", "knob", "setting", "particles", "steps", "wall_time_s", "settling_wall_time_s", "particle_steps_per_s", "threads", "jobs",
-        "F_l", "F_l_sem", "F_l_sem_own", "F_l_bias", "F_l_bias_sigma", "F_l_error", "F_l_error_floor", "F_s", "F_s_sem", "F_s_sem_own", "F_s_bias", "F_s_bias_sigma",
+COLS = ("flow", "knob", "setting", "seeds", "particles", "steps", "wall_time_s", "settling_wall_time_s", "particle_steps_per_s", "threads", "jobs",
+        "F_l", "F_l_sem", "F_l_sem_own", "F_l_seed_sd", "F_l_bias", "F_l_bias_sigma", "F_l_error", "F_l_error_floor", "F_s", "F_s_sem", "F_s_sem_own", "F_s_seed_sd", "F_s_bias", "F_s_bias_sigma",
         "F_s_error", "F_s_error_floor", "status")
 
 
@@ -232,8 +252,11 @@ def pareto(rows, key="F_l_error"):
 
 
 def se_of(r, sp):
-    """A row's SE of F_sp as the table prints it: '~' before a loose one."""
-    return ("" if r.get("F_%s_sem_own" % sp) or r.get("F_%s_sem" % sp) is None else "~") + _fmt(r.get("F_%s_sem" % sp))
+    """A row's SE of F_sp as the table prints it: '~' before a loose one; over n seeds, '(n seeds, sd x)' after."""
+    txt = ("" if r.get("F_%s_sem_own" % sp) or r.get("F_%s_sem" % sp) is None else "~") + _fmt(r.get("F_%s_sem" % sp))
+    if (r.get("seeds") or 1) > 1 and r.get("F_%s_seed_sd" % sp) is not None:
+        txt += " (%d seeds, sd %s)" % (r["seeds"], _fmt(r["F_%s_seed_sd" % sp]))
+    return txt
 
 
 def _fmt(x, f="%.3f"):
@@ -258,7 +281,9 @@ def write_outputs(out, rows, ref_rows):
                      _fmt(r["F_l"]), se_of(r, "l"), _fmt(r["F_l_bias"]), _fmt(r["F_l_bias_sigma"]), total, _fmt(r["F_s"]), se_of(r, "s")))
     md.append("")
     md.append("SE: the run's own standard error of its interior mean (segforce.stats); ~: the series is too short to trust that "
-              "(fewer than 20 independent samples), so the looser std sqrt(tau/n), right on average and +-40 % from run to run.")
+              "(fewer than 20 independent samples), so the looser std sqrt(tau/n), right on average and +-40 % from run to run. "
+              "Over several seeds: the mean, SE = sd/sqrt(n) of the seeds, and the total error sqrt(sd^2 + bias^2) of one run; "
+              "wall time per run.")
     with open(os.path.join(out, "accuracy_cost.md"), "w") as fh:
         fh.write("\n".join(md) + "\n")
     plt = figure._plt()
@@ -297,13 +322,18 @@ def main(argv=None):
                     help="presets to mark (paper only where its run exists already); '' for none")
     figure.add_offload_options(ap)
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--seeds", type=int, default=1, help="seeds per setting (1..N) of the base and the knobs; the reference and presets run once")
     ap.add_argument("--dry-run", action="store_true", help="print the runs and stop")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=os.path.join(SRC, "results", "accuracy_cost"))
     a = ap.parse_args(argv)
     if any(x in PATH_OPTIONS for x in shlex.split(a.base_args)):
         ap.error("--base-args: give the runs' path with --offload cpu|cuda (or --gpu), not in --base-args")
+    if "--seed" in shlex.split(a.base_args):
+        ap.error("--base-args: the seeds are --seeds N's (1..N), not a --seed in --base-args")
     a.path = figure.offload_of(a) or "yade"
+    if a.seeds < 1 or a.jobs < 1:
+        ap.error("--seeds and --jobs must be >= 1")
     for k in a.knobs:
         if k not in KNOBS:
             ap.error("unknown knob %s; the knobs: %s" % (k, ", ".join(KNOBS)))
@@ -312,7 +342,7 @@ def main(argv=None):
         r["out"] = os.path.join(a.out, "runs", r["flow"], tag_of(r["args"], r["launcher"]))
     if a.dry_run:
         for r in runs:
-            print("%-16s %-10s %-40s %s" % (r["flow"], r["knob"], r["label"], " ".join(r["launcher"] + r["args"])))
+            print("%-16s %-10s %-40s %s" % (r["flow"], r["knob"], r["label"] + (" seed %d" % r["seed"] if a.seeds > 1 else ""), " ".join(r["launcher"] + r["args"])))
         return
     os.makedirs(a.out, exist_ok=True)
 
@@ -328,12 +358,18 @@ def main(argv=None):
     done = [started[i] for i in range(len(runs))]
     refs = {r["flow"]: s for r, (s, _) in zip(runs, done) if r["role"] == "reference" and s}
     ref_dirs = {r["flow"]: r["out"] for r in runs if r["role"] == "reference"}
-    for r in runs:
-        r["ref_out"] = ref_dirs.get(r["flow"])
-    rows, ref_rows = [], {}
+    settings = {}  # (flow, label) -> [(run, summary, status)], a setting's seeds in order
     for r, (s, status) in zip(runs, done):
-        row = measure(r, s, refs.get(r["flow"])) if s else dict(flow=r["flow"], knob=r["knob"], setting=r["label"])
-        row["status"], row["jobs"] = status, a.jobs
+        settings.setdefault((r["flow"], r["label"]), []).append((r, s, status))
+    rows, ref_rows = [], {}
+    for group in settings.values():
+        r = dict(group[0][0], ref_out=ref_dirs.get(group[0][0]["flow"]), outs=[g[0]["out"] for g in group if g[1]])
+        summaries = [g[1] for g in group if g[1]]
+        row = measure(r, summaries, refs.get(r["flow"])) if summaries else dict(flow=r["flow"], knob=r["knob"], setting=r["label"])
+        row["status"] = "; ".join(sorted(set(g[2] for g in group)))
+        if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
+            row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
+        row["jobs"] = a.jobs
         rows.append(row)
         if r["role"] == "reference":
             ref_rows[r["flow"]] = row

@@ -109,10 +109,11 @@ def makespan(costs, workers):
     return max(load)
 
 
-def hard_size(size):
-    """The size the night's hard cases run at: its own, but reduced on a paper-size night (their point is the
-    numerics of extreme parameters, not the box)."""
-    return "smoke" if size == "smoke" else "reduced"
+def hard_size(size, offload):
+    """The size the night's hard cases run at: reduced (on a paper-size night too: their point is the numerics of
+    extreme parameters, not the box), but smoke on a smoke night and on YADE's engines, where the reduced cases
+    would take 2.4 h of the night's 2 (CI's tiny boxes, ~5 min of one core)."""
+    return "reduced" if size != "smoke" and offload else "smoke"
 
 
 def hard_label(case):
@@ -126,7 +127,7 @@ def plan(size, figures, budget_h, cores, ref_minutes, known, hard_cases=(), offl
     minutes = lambda f, e: known.get(figure.label_of(f, e)) or ref_minutes * figure.estimated_cost(size, f, e) / ref
     hard_runs = {}
     for case in hard_cases:
-        flow, args = hard.case_args(case, hard_size(size), offload)
+        flow, args = hard.case_args(case, hard_size(size, offload), offload)
         hard_runs[hard_label(case)] = known.get(hard_label(case)) or ref_minutes * figure.particle_steps(flow, args) / ref
     hard_minutes = makespan(hard_runs.values(), cores) if hard_runs else 0.0
 
@@ -145,10 +146,10 @@ def plan(size, figures, budget_h, cores, ref_minutes, known, hard_cases=(), offl
 
 def run_hard_cases(cases, size, offload, build, out, workers):
     """Run the hard cases (tests/hard/test_hard.py: each a run that must stay finite, shallow and bounded, and its
-    own outcome) at hard_size(size) on the night's path, `workers` at a time, into out/<case> (fresh each night:
+    own outcome) at hard_size(size, offload) on the night's path, `workers` at a time, into out/<case> (fresh each night:
     they test tonight's build). One row per case: passed, wall seconds, the run's spheres, deepest and mean contact,
     unreliable layers, and the end of the test's output when it failed."""
-    env = dict(os.environ, SEGFORCE_HARD_SIZE=hard_size(size), SEGFORCE_HARD_OFFLOAD=offload or "", SEGFORCE_HARD_OUT=out,
+    env = dict(os.environ, SEGFORCE_HARD_SIZE=hard_size(size, offload), SEGFORCE_HARD_OFFLOAD=offload or "", SEGFORCE_HARD_OUT=out,
                SEGFORCE_BUILD_DIR=build, SEGFORCE_SOURCE_DIR=SRC)
 
     def one(case):
@@ -162,7 +163,7 @@ def run_hard_cases(cases, size, offload, build, out, workers):
                 s = json.load(f)
             c = s["checks"]
             row.update(particles=s["particles"], wall_time_s=s["wall_time_s"], max_overlap_over_d_s=c["max_overlap_over_d_s"],
-                       mean_overlap_over_d_s=c["mean_overlap_over_d_s"], unreliable_layers=len(s["unreliable_layers"]), layers=len(s["layers"]))
+                       p99_overlap_over_d_s=c["p99_overlap_over_d_s"], mean_overlap_over_d_s=c["mean_overlap_over_d_s"], unreliable_layers=len(s["unreliable_layers"]), layers=len(s["layers"]))
         except (OSError, ValueError, KeyError):
             pass
         if not row["passed"]:
@@ -186,8 +187,8 @@ def main(argv=None):
     figure.add_offload_options(ap)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--hard-cases", default="all",
-                    help="the hard cases run after the figures (tests/hard/test_hard.py, at reduced size on a reduced or paper night): "
-                         "all (default), none, or a comma-separated list")
+                    help="the hard cases run after the figures (tests/hard/test_hard.py; at reduced size on a reduced or paper night with "
+                         "--offload, else at smoke size): all (default), none, or a comma-separated list")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=None, help="default results/nightly/<date>-<size>")
     ap.add_argument("--runs", help="where the runs live (default OUT/runs; point several nights at one to reuse finished runs)")
@@ -237,7 +238,7 @@ def main(argv=None):
     made, failures = [], []
     for h in hard_rows:
         if not h["passed"]:
-            failures.append("hard case %s (%s) failed at %s size: see its row's output and %s" % (h["case"], h["what"], hard_size(a.size), h["dir"]))
+            failures.append("hard case %s (%s) failed at %s size: see its row's output and %s" % (h["case"], h["what"], hard_size(a.size, offload), h["dir"]))
     if not figs:  # a night that checks nothing must not pass
         failures.append("no figure fits the budget (%.1f h on %d workers at %g min a reference run)" % (a.budget_hours, a.cores, a.ref_run_minutes))
     for fig in figs:
@@ -272,7 +273,7 @@ def main(argv=None):
     commit, dirty = git_commit()
     figs_ok = all(m.get("passed") for m in made)
     minutes = {lab: r["wall_time_s"] / 60 for lab, r in run_rows.items() if r.get("wall_time_s")}  # the runs' own wall time
-    minutes.update({hard_label(h["case"]): h["seconds"] / 60 for h in hard_rows})
+    minutes.update({hard_label(h["case"]): h["seconds"] / 60 for h in hard_rows if h["passed"]})  # a failed one may have stopped early
     rep = {
         "passed": passed, "date": stamp.isoformat(timespec="seconds"), "commit": commit, "dirty": dirty, "size": a.size,
         "machine": machine(), "versions": versions(made),
@@ -280,7 +281,7 @@ def main(argv=None):
                  "ref_run_minutes": a.ref_run_minutes, "offload": offload, "runs_dir": root, "history": a.history},
         "times": {"runs_s": round(t_runs, 1), "hard_cases_s": round(t_hard, 1), "total_s": round(time.time() - t0, 1)},
         "figures": made, "drift": found, "failures": failures,
-        "hard_cases": {"size": hard_size(a.size), "offload": offload, "cases": hard_rows},
+        "hard_cases": {"size": hard_size(a.size, offload), "offload": offload, "cases": hard_rows},
         "runs": [{"run": lab, "status": info[lab]["status"], "dir": info[lab]["dir"], "error": info[lab]["error"],
                   "particles": run_rows.get(lab, {}).get("particles"), "samples": run_rows.get(lab, {}).get("samples"),
                   "wall_time_s": run_rows.get(lab, {}).get("wall_time_s")} for lab in sorted(info)],
@@ -289,7 +290,7 @@ def main(argv=None):
     report.write_json(os.path.join(out, "report.json"), rep)
     report.write_html(os.path.join(out, "report.html"), rep)
     drift.append(a.history, {"date": rep["date"], "commit": commit, "dirty": dirty, "machine": rep["machine"], "size": a.size, "gpu": offload == "cuda", "offload": offload,
-                             "figures": figs, "passed": passed, "checks_passed": figs_ok, "hard_cases_passed": all(h["passed"] for h in hard_rows), "drift_ok": not drift.drifted(found), "accepted": a.accept_drift,
+                             "figures": figs, "passed": passed, "checks_passed": figs_ok, "hard_cases_passed": all(h["passed"] for h in hard_rows) if hard_rows else None, "drift_ok": not drift.drifted(found), "accepted": a.accept_drift,
                              "metrics": metrics, "run_minutes": res.clean(minutes), "report": os.path.join(out, "report.html")})
     print("nightly: %s, report in %s" % ("PASS" if passed else "FAIL", os.path.join(out, "report.html")))
     for f in failures:

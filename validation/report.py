@@ -86,18 +86,19 @@ def write_html(path, rep):
     hc = rep.get("hard_cases") or {}
     if hc.get("cases"):
         parts.append("<h2>Hard cases</h2><p>tests/hard/test_hard.py at %s size%s: each run must stay finite, with bounded speeds, "
-                     "contacts under 5 %% of d_s (mean under 1 %%), nothing escaping, every unreliable layer named with its reason, "
-                     "and its own outcome.</p>" % (html.escape(hc["size"]), ", --offload " + html.escape(hc["offload"]) if hc.get("offload") else ""))
-        parts.append("<table><tr><th>case</th><th>what</th><th>spheres</th><th>deepest contact [% d_s]</th><th>mean [% d_s]</th>"
+                     "each sample's contacts shallow (99th percentile under 3 %% of d_s, mean under 1 %%, the deepest under 20 %%), "
+                     "nothing escaping, every unreliable layer named with its reason, and its own outcome.</p>" % (html.escape(hc["size"]), ", --offload " + html.escape(hc["offload"]) if hc.get("offload") else ""))
+        parts.append("<table><tr><th>case</th><th>what</th><th>spheres</th><th>deepest contact [% d_s]</th><th>99th percentile [% d_s]</th><th>mean [% d_s]</th>"
                      "<th>unreliable layers</th><th>wall [s]</th><th>result</th></tr>")
         for h in hc["cases"]:
             pct = lambda k: fmt(None if h.get(k) is None else 100 * h[k])
-            parts.append("<tr><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td class='%s'>%s</td></tr>" % (
-                html.escape(h["case"]), html.escape(h["what"]), fmt(h.get("particles")), pct("max_overlap_over_d_s"), pct("mean_overlap_over_d_s"),
+            parts.append("<tr><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td class='%s'>%s</td></tr>" % (
+                html.escape(h["case"]), html.escape(h["what"]), fmt(h.get("particles")), pct("max_overlap_over_d_s"), pct("p99_overlap_over_d_s"),
+                pct("mean_overlap_over_d_s"),
                 "-" if h.get("layers") is None else "%d of %d" % (h["unreliable_layers"], h["layers"]), fmt(h["seconds"]),
                 "pass" if h["passed"] else "fail", "pass" if h["passed"] else "FAIL"))
             if not h["passed"]:
-                parts.append("<tr><td></td><td colspan=7><pre>%s</pre></td></tr>" % html.escape(h.get("output", "")))
+                parts.append("<tr><td></td><td colspan=8><pre>%s</pre></td></tr>" % html.escape(h.get("output", "")))
         parts.append("</table>")
     if rep["drift"]:
         parts.append("<h2>Drift against the history</h2><table><tr><th>metric</th><th>tonight</th><th>reference (nights)</th><th>sigmas</th><th>result</th></tr>")

@@ -14,7 +14,6 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -23,7 +22,8 @@ from resume_common import TINY, launch, run, same_numbers, summary  # noqa: E402
 from segforce.checkpoint import CheckpointError, CheckpointStore, has_checkpoint  # noqa: E402
 
 # restart points and samples dense enough that each killed process advances the chain by a few milliseconds only;
-# at most (0.008 s to the first checkpoint, 4 ms a phase kill, 8 ms a kill by the clock) 0.096 s in all: it cannot end
+# at most (0.008 s to the first checkpoint, 4 ms a phase kill, 8 ms a kill by the clock, 2 ms the process holding the
+# lock) 0.098 s in all: it cannot end
 RUN = TINY + ["--avg-end", "0.1", "--sample", "0.001", "--restart-every", "0.002"]
 KILLS = 20
 SETTLING_KILLS = 3   # the first starts are killed while the bed settles: no checkpoint yet, the resume must refuse
@@ -53,69 +53,78 @@ class Faults(unittest.TestCase):
         env = dict(os.environ, SEGFORCE_TEST_HOOKS=hooks, PYTHONUNBUFFERED="1")
         return subprocess.Popen(launch(*args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
 
-    def kill_at(self, proc, marker, nth, delay, within=False):
-        """SIGKILL proc `delay` s after its nth line holding marker, or (within) `delay` s after its start but no
-        later than its nth such line. Returns its output, and whether it had finished first. A thread reads the
-        output, so that a kill by the clock needs no line to arrive."""
-        lines, reached = [], threading.Event()
+    def kill_at(self, proc, delay, after=None, before=None):
+        """SIGKILL proc `delay` s after its nth line holding a marker (after = (marker, n); None: after its start), but
+        no later than its nth line holding another (before = (marker, n)). Returns its output, and whether it had
+        finished (exit 0) before the kill. A thread reads the output, so that a kill by the clock needs no line."""
+        lines, events = [], {"after": threading.Event(), "before": threading.Event()}
+        wanted = {k: v for k, v in (("after", after), ("before", before)) if v}
 
         def read():
-            seen = 0
+            seen = {}
             for line in proc.stdout:
                 lines.append(line)
-                if marker in line:
-                    seen += 1
-                    if seen == nth:
-                        reached.set()
-            reached.set()  # the output ended: the process is gone or going
+                for k, (marker, n) in wanted.items():
+                    if marker in line:
+                        seen[k] = seen.get(k, 0) + 1
+                        if seen[k] == n:
+                            events[k].set()
+            for e in events.values():  # the output ended: the process is gone or going
+                e.set()
 
         reader = threading.Thread(target=read, daemon=True)
         reader.start()
-        if within:
-            reached.wait(delay)
-        else:
-            reached.wait()
-            time.sleep(delay)
-        finished = proc.poll() is not None
-        if not finished:
-            proc.send_signal(signal.SIGKILL)
+        if after:
+            events["after"].wait()
+        events["before"].wait(delay)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)  # harmless if it exited just now: the kernel keeps its status until wait
         proc.wait(timeout=300)
         reader.join(timeout=300)
-        return "".join(lines), finished and proc.returncode == 0
+        self.assertIn(proc.returncode, (0, -signal.SIGKILL), "the run failed on its own:\n" + "".join(lines)[-3000:])
+        return "".join(lines), proc.returncode == 0
 
     def test_kills_at_random_instants(self):
         rnd = random.Random(self.seed)
         out = os.path.join(self.tmp.name, "chain")
         phases = ["settling"] * SETTLING_KILLS + ["sample", "restart-point", "checkpoint-write", "checkpoint-switch", "anywhere"] * 4
-        phases = phases[:KILLS]
-        rnd.shuffle(phases[SETTLING_KILLS:])
+        rest = phases[SETTLING_KILLS:KILLS]
+        rnd.shuffle(rest)
+        phases = phases[:SETTLING_KILLS] + rest
         refused = resumed_equal = 0
+        held = False
         record = []
         for k, phase in enumerate(phases):
-            if phase == "settling":
-                proc = self.start(out, "settling=print")
-                log, finished = self.kill_at(proc, "hook: settling", 1, rnd.uniform(0, 4))
+            fresh = not has_checkpoint(out)  # a fresh start, not a resume: the only kind that may end with no checkpoint
+            if phase == "settling":  # while the bed settles, and at the latest in the stall of the first restart point
+                proc = self.start(out, "settling=print,restart-point=print,restart-point=stall:1")  # (before the first checkpoint)
+                log, finished = self.kill_at(proc, rnd.uniform(0, 4), after=("hook: settling", 1), before=("hook: restart-point", 1))
             elif phase == "anywhere":  # by the clock (start-up, loading, stepping), but before its 4th restart point:
                 proc = self.start(out, "restart-point=print")  # a fast machine must not step the chain to its end
-                log, finished = self.kill_at(proc, "hook: restart-point", 4, rnd.uniform(1, 5), within=True)
+                log, finished = self.kill_at(proc, rnd.uniform(1, 5), before=("hook: restart-point", 4))
             else:  # a stall makes the kill land inside the phase
                 proc = self.start(out, "%s=print,%s=stall:0.3" % (phase, phase))
-                log, finished = self.kill_at(proc, "hook: " + phase, rnd.randint(1, 2), rnd.uniform(0, 0.25))
+                log, finished = self.kill_at(proc, rnd.uniform(0, 0.25), after=("hook: " + phase, rnd.randint(1, 2)))
             self.assertFalse(finished, "run %d (%s) finished before its kill: make RUN longer\n%s" % (k + 1, phase, "\n".join(record)))
             try:
                 d, meta = CheckpointStore(out).current()
                 state = "checkpoint %s at t = %.4f" % (os.path.basename(d), meta["time"])
             except CheckpointError as e:
                 state = "refused: %s" % e
-                self.assertEqual(phase, "settling", "only a run killed before its first checkpoint may leave none (%s)" % e)
+                # a kill before the first checkpoint is complete (settling, or the clock or its first write on a fresh
+                # start) leaves none; a resumed run always leaves one (the store keeps the old set until the new is whole)
+                self.assertTrue(fresh, "a resumed run left no checkpoint (%s)" % e)
                 rc, msg = run("--resume", out)
                 self.assertEqual(rc, 2, msg[-2000:])
                 self.assertIn("holds no checkpoint", msg)
                 refused += 1
+            else:
+                self.assertNotEqual(phase, "settling", "a kill while the bed settles left a checkpoint: %s" % state)
             record.append("kill %2d in %-17s -> %s" % (k + 1, phase, state))
             print(record[-1], flush=True)
-            if k == SETTLING_KILLS + 1:  # a run in progress on this directory: a second process must be refused
-                proc = self.start(out, "")
+            if not held and k > SETTLING_KILLS and has_checkpoint(out):  # a run in progress here: a second process is refused
+                held = True
+                proc = self.start(out, "restart-point=stall:600")  # held at its first restart point: it cannot step the chain on
                 for line in proc.stdout:  # its lock is held from before this line on (no sleep: a loaded machine is slow)
                     if "resumed " in line:
                         break
@@ -137,7 +146,9 @@ class Faults(unittest.TestCase):
         same_numbers(self, self.ref, summary(out))
         print("%d kills: %d resumes refused (no checkpoint yet), %d copies resumed to the end and the final run: all equal to the "
               "uninterrupted run to the last bit" % (len(phases), refused, resumed_equal), flush=True)
-        self.assertEqual(refused, SETTLING_KILLS)
+        self.assertGreaterEqual(refused, SETTLING_KILLS)
+        self.assertTrue(held, "the second-process check never ran")
+        self.assertGreaterEqual(resumed_equal, 2)
 
 
 if __name__ == "__main__":

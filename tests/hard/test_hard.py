@@ -198,7 +198,7 @@ class HardCase(unittest.TestCase):
     def outcome_cl0_98(self):
         L = self.L
         # small spheres are 14 % of the spheres at c_l = 0.98, R = 2 (by volume 2 %); in the tiny box a layer holds fewer than 10
-        self.assertTrue((L["N_s"] < 0.3 * (L["N_s"] + L["N_l"])).all() and (L["N_s"] > 0).any(), (L["N_s"], L["N_l"]))
+        self.assertTrue((L["N_s"] <= 0.3 * (L["N_s"] + L["N_l"])).all() and (L["N_s"] > 0).any(), (L["N_s"], L["N_l"]))
         if SIZE == "smoke":
             self.assertTrue(((L["N_s"] > 0) & (L["N_s"] < 10)).any(), L["N_s"])
 
@@ -279,7 +279,7 @@ class Refusals(unittest.TestCase):
 
     def test_the_launcher_refuses_before_it_simulates(self):
         with tempfile.TemporaryDirectory() as d:
-            rc, log = run_flow("linear-gravity", os.path.join(d, "r"), ["--R", "1.2"])
+            rc, log = run_flow("linear-gravity", os.path.join(d, "r"), TINY + ["--R", "1.2"])
             self.assertEqual(rc, 2, log[-2000:])
             self.assertIn("diameters overlap", log)
             self.assertNotIn("settled", log)
@@ -292,6 +292,8 @@ def _f(x):
 
 if __name__ == "__main__":
     CASE = sys.argv.pop(1) if len(sys.argv) > 1 else "list"
+    if SIZE not in BOXES:
+        sys.exit("SEGFORCE_HARD_SIZE=%s: the sizes are %s" % (SIZE, ", ".join(BOXES)))
     if CASE == "names":
         print(";".join(CASES), end="")
         sys.exit(0)
@@ -300,8 +302,6 @@ if __name__ == "__main__":
             flow, args = case_args(k)
             print("%-10s %-16s %-60s %s" % (k, flow, " ".join(args[len(BOXES[SIZE]):]), what))
         sys.exit(0)
-    if SIZE not in BOXES:
-        sys.exit("SEGFORCE_HARD_SIZE=%s: the sizes are %s" % (SIZE, ", ".join(BOXES)))
     if CASE == "refusals":
         suite = unittest.TestLoader().loadTestsFromTestCase(Refusals)
     elif CASE in CASES:

@@ -54,6 +54,22 @@ class AccuracyCost(unittest.TestCase):
             self.assertEqual(rc, 0, log[-3000:])
             self.assertEqual([x["status"] for x in rows(os.path.join(d, "accuracy_cost.csv"))], ["reused"] * 3)
             self.assertLess(time.time() - t0, 60)
+            # two seeds a setting: seed 1 is the run above, seed 2 runs; the reference runs once. The row is the seeds' mean,
+            # SE their sd/sqrt(2), and the total error sqrt(sd^2 + bias^2), what one such run is off by
+            rc, log = script("accuracy_cost.py", *args, "--seeds", "2")
+            self.assertEqual(rc, 0, log[-3000:])
+            r2 = rows(os.path.join(d, "accuracy_cost.csv"))
+            self.assertEqual([(x["knob"], x["seeds"], x["status"]) for x in r2], [("base", "2", "ran; reused"), ("dt", "2", "ran; reused"), ("reference", "1", "reused")])
+            base2 = os.path.join(d, "runs", "linear-gravity", "size-smoke-" + "-".join(a.lstrip("-") for a in TINY.split()) + "-seed-2")
+            F = [float(r[0]["F_l"]), json.load(open(os.path.join(base2, "summary.json")))["interior"]["F_l"]]
+            self.assertNotEqual(F[0], F[1])  # another packing
+            mean, sd = (F[0] + F[1]) / 2, abs(F[0] - F[1]) / 2 ** 0.5
+            x = r2[0]
+            self.assertAlmostEqual(float(x["F_l"]), mean, delta=3e-5)
+            self.assertAlmostEqual(float(x["F_l_seed_sd"]), sd, delta=3e-5)
+            self.assertAlmostEqual(float(x["F_l_sem"]), sd / 2 ** 0.5, delta=3e-5)
+            self.assertAlmostEqual(float(x["F_l_error"]), (sd ** 2 + (mean - ref) ** 2) ** 0.5, delta=5e-5)
+            self.assertIn("(2 seeds, sd ", open(os.path.join(d, "accuracy_cost.md")).read())
 
 
 class AccuracyCostPlan(unittest.TestCase):

@@ -126,6 +126,11 @@ class Nightly(unittest.TestCase):
         self.assertEqual(sorted(k for k in runs_h if k.startswith("hard/")), sorted("hard/" + c for c in nightly.hard.CASES))
         self.assertTrue(set(figs_h) <= set(figs))
         self.assertGreater(minutes_h - minutes, 0)
+        # on YADE's engines they run at smoke size (reduced: 2.4 h), and the night still makes figures
+        figs_y, runs_y, minutes_y = nightly.plan("reduced", None, 2.0, 2, 60.0, {}, list(nightly.hard.CASES), None)
+        self.assertEqual(nightly.hard_size("reduced", None), "smoke")
+        self.assertTrue(figs_y)
+        self.assertLessEqual(minutes_y, 120)
         figs, runs, minutes = nightly.plan("reduced", None, 2.0, 2, 60.0, {})  # plain YADE: fewer figures, still within the night
         self.assertLessEqual(minutes, 120)
         self.assertTrue(figs)
