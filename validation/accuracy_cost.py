@@ -214,15 +214,16 @@ def measure(run, summaries, ref):
                particle_steps_per_s=mean([x["particle_steps_per_s"] for x in summaries if x["particle_steps_per_s"]]),
                threads=int(run["launcher"][1]) if run["launcher"][:1] == ["-j"] else 1)
     theirs = interior_se(ref, run.get("ref_out"))
-    mine = interior_se(s, run["outs"][0])
+    mine = None  # the first seed's own SEs, read only where one seed gives the row
     for sp in ("l", "s"):
         Fs = [x["interior"].get("F_" + sp) for x in summaries if x["interior"].get("F_" + sp) is not None]
         if len(Fs) > 1:
-            F = sum(Fs) / len(Fs)
+            F = mean(Fs)
             sd = math.sqrt(sum((f - F) ** 2 for f in Fs) / (len(Fs) - 1))
             se, own, spread = sd / math.sqrt(len(Fs)), True, sd
         else:
-            F, (se, own), spread = summaries[0]["interior"].get("F_" + sp), mine[sp], None
+            mine = mine or interior_se(s, run["outs"][0])
+            F, (se, own), spread = s["interior"].get("F_" + sp), mine[sp], None
         row["F_" + sp], row["F_%s_sem" % sp], row["F_%s_sem_own" % sp], row["F_%s_seed_sd" % sp] = F, se, own, spread
         rF, rse = (ref["interior"].get("F_" + sp), theirs[sp][0]) if ref else (None, None)
         bias = F - rF if F is not None and rF is not None and run["role"] != "reference" else None
