@@ -20,7 +20,7 @@ Writes into --out: accuracy_cost.csv, accuracy_cost.md (a README-ready table), a
 error of F_l against wall time, the Pareto front of the cheapest runs at each accuracy, the presets marked).
 Runs live in --out/runs/<flow>/<tag>: a finished one is reused, an interrupted one resumed from its checkpoint, so
 the map can be stopped and continued; --jobs runs several at a time (their wall times then share the cores: the
-CSV says how many ran at once).
+CSV's jobs column says how many ran at once, from the legs each run recorded; blank where a run recorded none).
 
     PYTHONPATH=python:build/python python3 validation/accuracy_cost.py [--base reduced] [--offload cpu|cuda | --gpu]
         [--flows linear-gravity,exponential] [--knobs dt,window,...] [--values dt=20,50 --values k=30,300] [--seeds 3] [--jobs 2]
@@ -52,7 +52,6 @@ sys.path.insert(0, os.path.join(SRC, "python"))
 sys.path.insert(0, HERE)
 
 import figure  # noqa: E402
-from segforce.checkpoint import has_checkpoint  # noqa: E402
 from segforce import results as res  # noqa: E402
 from segforce.flows import make_params  # noqa: E402
 
@@ -118,24 +117,29 @@ def tag_of(args, launcher):
     return "-".join([a.lstrip("-") for a in launcher + args]) or "base"
 
 
-def ensure_run(build, out, flow, args, launcher=()):
+def ensure_run(build, out, flow, args, launcher=(), runs_at_once=1):
     """Run flow with args into out unless it finished there already; resume it if it was interrupted. Returns
-    (summary dict or None, 'reused' | 'ran' | 'refused: why'). (figure.ensure_run takes no launcher options.)"""
+    (summary dict or None, 'reused' | 'ran' | 'refused: why')."""
     summ = os.path.join(out, "summary.json")
     if os.path.exists(summ):
         s = json.load(open(summ))
         if "layers" in s:
             return s, "reused"
-    script = os.path.join(SRC, "scripts", flow + ".py")
-    cmd = [os.path.join(build, "yade-segforce")] + list(launcher) + ["-n", "-x", script] + list(args) + ["--out", out]
-    if has_checkpoint(out):
-        cmd = [os.path.join(build, "yade-segforce")] + list(launcher) + ["-n", "-x", script, "--resume", out]
-    rc, tail = figure.run_logged(cmd, out)
+    rc, tail = figure.start_or_resume(build, out, flow, args, launcher, runs_at_once)
     if rc == 2:  # refused before it started (bad parameters, --gpu without a device)
         return None, "refused: " + (tail.strip().splitlines() or ["exit 2"])[-1]
     if rc != 0:
         raise RuntimeError("%s %s failed:\n%s" % (flow, " ".join(args), tail))
     return json.load(open(summ)), "ran"
+
+
+def runs_at_once(outs):
+    """The most runs that ran at once in any leg of the runs in outs (figure.run_conditions), None where a run
+    recorded none: the map's `jobs` column, what its wall times were measured beside."""
+    legs = [figure.run_conditions(o) for o in outs]
+    if not outs or not all(legs):
+        return None
+    return max(leg["runs_at_once"] for ls in legs for leg in ls)
 
 
 PATH_OPTIONS = ("--offload", "--offload-mode", "--gpu")  # the path's options of a flow command line: not in --base-args
@@ -350,7 +354,7 @@ def main(argv=None):
     def go(r):
         if r.get("only_if_done") and not os.path.exists(os.path.join(r["out"], "summary.json")):
             return None, "not run (a paper-size run takes days on a CPU: run it once with --out %s)" % r["out"]
-        return ensure_run(a.build, r["out"], r["flow"], r["args"], r["launcher"])
+        return ensure_run(a.build, r["out"], r["flow"], r["args"], r["launcher"], a.jobs)
 
     # costliest first (particle-steps), so that with --jobs > 1 no long run starts last and leaves the others' cores idle
     order = sorted(range(len(runs)), key=lambda i: -figure.particle_steps(runs[i]["flow"], runs[i]["args"]))
@@ -370,7 +374,7 @@ def main(argv=None):
         row["status"] = "; ".join(sorted(set(g[2] for g in group)))
         if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
             row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
-        row["jobs"] = a.jobs
+        row["jobs"] = runs_at_once([g[0]["out"] for g in group if g[1]])
         rows.append(row)
         if r["role"] == "reference":
             ref_rows[r["flow"]] = row

@@ -102,22 +102,57 @@ def offload_of(a):
     return "cuda" if a.gpu else a.offload
 
 
-def ensure_run(build, root, size, flow, extra, seed, offload=None):
+def ensure_run(build, root, size, flow, extra, seed, offload=None, runs_at_once=1):
     """Run one flow unless a finished run with these options is there (or resume an interrupted one).
     Returns (directory, 'reused' | 'ran', wall seconds)."""
     out = run_dir(root, size, flow, extra)
     if _finished(out):
         return out, "reused", 0.0
-    cmd = [os.path.join(build, "yade-segforce"), "-n", "-x", os.path.join(SRC, "scripts", flow + ".py")]
-    if has_checkpoint(out):
-        cmd += ["--resume", out]  # an interrupted earlier attempt
-    else:
-        cmd += ["--size", size, "--seed", str(seed), "--out", out] + list(extra) + (["--offload", offload] if offload else [])
     t0 = time.time()
-    rc, tail = run_logged(cmd, out)
+    args = ["--size", size, "--seed", str(seed)] + list(extra) + (["--offload", offload] if offload else [])
+    rc, tail = start_or_resume(build, out, flow, args, runs_at_once=runs_at_once)
     if rc != 0:
         raise RuntimeError("%s %s failed (exit %d):\n%s" % (flow, " ".join(extra), rc, tail))
     return out, "ran", time.time() - t0
+
+
+LEGS = "legs.jsonl"  # in a run's directory: one line per start or resume by a driver, the conditions its wall time had
+
+
+def start_or_resume(build, out, flow, args, launcher=(), runs_at_once=1):
+    """Start flow's script with args into out, or resume it there from its checkpoint where an earlier attempt was
+    interrupted: (exit code, the output's tail). Each leg's conditions go into out/legs.jsonl first (how many runs
+    the driver ran at once, this one included, and the load on the cores as it started), because a wall time
+    measured beside other work is no measure of the code (see run_conditions)."""
+    cmd = [os.path.join(build, "yade-segforce")] + list(launcher) + ["-n", "-x", os.path.join(SRC, "scripts", flow + ".py")]
+    resume = has_checkpoint(out)
+    cmd += ["--resume", out] if resume else list(args) + ["--out", out]
+    os.makedirs(out, exist_ok=True)
+    leg = dict(started=time.strftime("%Y-%m-%dT%H:%M:%S"), resumed=resume, runs_at_once=int(runs_at_once),
+               cores=os.cpu_count(), load_1min=round(os.getloadavg()[0], 2))
+    with open(os.path.join(out, LEGS), "a") as f:
+        f.write(json.dumps(leg) + "\n")
+    return run_logged(cmd, out)
+
+
+def run_conditions(out):
+    """The legs a driver recorded for the run in out (start_or_resume), oldest first; [] where none was (a run made
+    by hand, or before drivers kept them)."""
+    path = os.path.join(out, LEGS)
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def beside_other_work(legs):
+    """Whether a run's wall time was measured beside work other than its driver's own runs: True where a leg started
+    with the cores' 1-minute load more than one core above what the driver's other runs explain (runs_at_once - 1);
+    None where no leg was recorded. A lagging average, so a rough test: it catches a test suite or a second driver
+    on a 2-core machine, not a short burst."""
+    if not legs:
+        return None
+    return any(leg["load_1min"] - (leg["runs_at_once"] - 1) > 1.0 for leg in legs)
 
 
 def run_logged(cmd, out):
@@ -147,7 +182,7 @@ def ensure_runs(needed, size, jobs, build, root, seed, offload=None):
     def one(item):
         lab, (flow, extra) = item
         try:
-            d, status, wall = ensure_run(build, root, size, flow, extra, seed, offload)
+            d, status, wall = ensure_run(build, root, size, flow, extra, seed, offload, runs_at_once=jobs)
             return lab, {"dir": d, "status": status, "wall_s": wall, "error": None}
         except Exception as e:  # noqa: BLE001 - a run that fails is reported with its figure, the others go on
             return lab, {"dir": run_dir(root, size, flow, extra), "status": "failed", "wall_s": None, "error": str(e)}

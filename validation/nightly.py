@@ -12,7 +12,8 @@ report.json, the figures and their runs; appends the night to --history (default
 
 The plan. Without --figures, figures are taken in PRIORITY order while the runs they add fit the budget: each run's
 cost is its particle-steps relative to one reduced run of flow (a), which takes --ref-run-minutes on one worker (a core,
-or the GPU with --gpu), or what the run took last time it was made (the history knows); runs are packed onto --cores
+or the GPU with --gpu), or what the run took the last time it was made on cores free of other work (the history knows; a run's legs.jsonl
+says what its wall time was measured beside, and minutes measured beside other work are kept apart); runs are packed onto --cores
 workers, costliest first. At reduced size on 2 cores in 2 hours with the fast path (--offload cpu: the offload's
 resident step on the CPU, 10 min a reference run) the night
 covers figures 1, 2, 3, 5, 6, 7, 8 (about 1.5 h); figure 4 (R = 3: 3x the particles) is left to a weekly run
@@ -91,11 +92,13 @@ def versions(figs):
 
 def measured_minutes(history, size, offload):
     """{run label: wall minutes} of the last night of this size and path (None: YADE's engines; 'cpu', 'cuda': the
-    offload) that had each run. Older entries have only "gpu": True meant the offload on CUDA."""
+    offload) that had each run, measured on cores free of other work. Nights before 2026-12-18 kept no such record
+    (their minutes include runs made beside test suites, 5-10x slow) and are not used. Older entries have only "gpu":
+    True meant the offload on CUDA."""
     out = {}
     for e in history:
         path = e.get("offload", "cuda" if e.get("gpu") else None)
-        if e.get("size") == size and path == offload:
+        if e.get("size") == size and path == offload and "run_minutes_beside_other_work" in e:
             out.update({k: v for k, v in (e.get("run_minutes") or {}).items() if isinstance(v, (int, float)) and v > 0})
     return out
 
@@ -154,10 +157,11 @@ def run_hard_cases(cases, size, offload, build, out, workers):
 
     def one(case):
         shutil.rmtree(os.path.join(out, case), ignore_errors=True)
+        leg = {"runs_at_once": workers, "load_1min": round(os.getloadavg()[0], 2)}  # as figure.start_or_resume records it
         t0 = time.time()
         r = subprocess.run([sys.executable, hard.__file__, case], capture_output=True, text=True, env=env)
         row = {"case": case, "what": hard.CASES[case][2], "passed": r.returncode == 0, "seconds": round(time.time() - t0, 1),
-               "dir": os.path.join(out, case)}
+               "dir": os.path.join(out, case), "load_1min": leg["load_1min"], "beside_other_work": figure.beside_other_work([leg])}
         try:
             with open(os.path.join(out, case, "summary.json")) as f:
                 s = json.load(f)
@@ -272,8 +276,15 @@ def main(argv=None):
     passed = not failures
     commit, dirty = git_commit()
     figs_ok = all(m.get("passed") for m in made)
-    minutes = {lab: r["wall_time_s"] / 60 for lab, r in run_rows.items() if r.get("wall_time_s")}  # the runs' own wall time
-    minutes.update({hard_label(h["case"]): h["seconds"] / 60 for h in hard_rows if h["passed"]})  # a failed one may have stopped early
+    # the runs' own wall times; only those measured on cores free of other work plan later nights (a run made beside a
+    # test suite took 5-10x longer), the others are kept apart
+    beside = {lab: figure.beside_other_work(figure.run_conditions(info[lab]["dir"])) for lab in info}
+    timed = {lab: r["wall_time_s"] / 60 for lab, r in run_rows.items() if r.get("wall_time_s")}
+    minutes = {lab: m for lab, m in timed.items() if beside.get(lab) is False}
+    minutes_beside = {lab: m for lab, m in timed.items() if beside.get(lab) is not False}
+    for h in hard_rows:  # a failed one may have stopped early: no measure of its cost
+        if h["passed"]:
+            (minutes_beside if h["beside_other_work"] else minutes)[hard_label(h["case"])] = h["seconds"] / 60
     rep = {
         "passed": passed, "date": stamp.isoformat(timespec="seconds"), "commit": commit, "dirty": dirty, "size": a.size,
         "machine": machine(), "versions": versions(made),
@@ -284,14 +295,14 @@ def main(argv=None):
         "hard_cases": {"size": hard_size(a.size, offload), "offload": offload, "cases": hard_rows},
         "runs": [{"run": lab, "status": info[lab]["status"], "dir": info[lab]["dir"], "error": info[lab]["error"],
                   "particles": run_rows.get(lab, {}).get("particles"), "samples": run_rows.get(lab, {}).get("samples"),
-                  "wall_time_s": run_rows.get(lab, {}).get("wall_time_s")} for lab in sorted(info)],
+                  "wall_time_s": run_rows.get(lab, {}).get("wall_time_s"), "beside_other_work": beside[lab]} for lab in sorted(info)],
     }
     rep = res.clean(rep)
     report.write_json(os.path.join(out, "report.json"), rep)
     report.write_html(os.path.join(out, "report.html"), rep)
     drift.append(a.history, {"date": rep["date"], "commit": commit, "dirty": dirty, "machine": rep["machine"], "size": a.size, "gpu": offload == "cuda", "offload": offload,
                              "figures": figs, "passed": passed, "checks_passed": figs_ok, "hard_cases_passed": all(h["passed"] for h in hard_rows) if hard_rows else None, "drift_ok": not drift.drifted(found), "accepted": a.accept_drift,
-                             "metrics": metrics, "run_minutes": res.clean(minutes), "report": os.path.join(out, "report.html")})
+                             "metrics": metrics, "run_minutes": res.clean(minutes), "run_minutes_beside_other_work": res.clean(minutes_beside), "report": os.path.join(out, "report.html")})
     print("nightly: %s, report in %s" % ("PASS" if passed else "FAIL", os.path.join(out, "report.html")))
     for f in failures:
         print("  " + f)

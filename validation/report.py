@@ -113,11 +113,13 @@ def write_html(path, rep):
         parts.append("<h2>%s (paper's figure %s): %s</h2>" % (m["figure"], m.get("paper_figure"), "pass" if m.get("passed") else "FAIL"))
         parts.append(image_tag(m.get("image")))
     # runs, times, versions, machine
-    parts.append("<h2>Runs</h2><table><tr><th>run</th><th>status</th><th>particles</th><th>samples</th><th>wall time of the run [min]</th><th>directory</th></tr>")
+    parts.append("<h2>Runs</h2><table><tr><th>run</th><th>status</th><th>particles</th><th>samples</th><th>wall time of the run [min]</th><th>measured beside other work</th><th>directory</th></tr>")
+    beside = {True: "yes (not used to plan)", False: "no", None: "not recorded (not used to plan)"}
     for r in rep.get("runs", []):
-        parts.append("<tr><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td><code>%s</code></td></tr>" % (
+        parts.append("<tr><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td>%s</td><td><code>%s</code></td></tr>" % (
             html.escape(r["run"]), html.escape(r["status"]), fmt(r.get("particles")), fmt(r.get("samples")),
-            fmt(None if r.get("wall_time_s") is None else r["wall_time_s"] / 60), html.escape(r.get("dir") or "")))
+            fmt(None if r.get("wall_time_s") is None else r["wall_time_s"] / 60), beside[r.get("beside_other_work")],
+            html.escape(r.get("dir") or "")))
     parts.append("</table>")
     parts.append("<h2>Plan and times</h2>" + _kv_table(dict(rep["plan"], **{"times": rep["times"]})))
     parts.append("<h2>Versions</h2>" + _kv_table(rep["versions"]))

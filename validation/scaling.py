@@ -87,7 +87,7 @@ def main(argv=None):
             runs.append(dict(n=n, box=(L, W, H), device=dev, threads=j, args=args, out=os.path.join(a.out, "runs", tag)))
     os.makedirs(a.out, exist_ok=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        done = list(pool.map(lambda r: ensure_run(a.build, r["out"], a.flow, r["args"], ["-j", str(r["threads"])]), runs))
+        done = list(pool.map(lambda r: ensure_run(a.build, r["out"], a.flow, r["args"], ["-j", str(r["threads"])], a.jobs), runs))
     lines = ["target_spheres,spheres,L,W,H,device,threads,jobs,steps,particle_steps_per_s,wall_per_simulated_s,settling_wall_s,status"]
     series = {}
     for r, (s, status) in zip(runs, done):

@@ -34,6 +34,7 @@ class AccuracyCost(unittest.TestCase):
             r = rows(os.path.join(d, "accuracy_cost.csv"))
             self.assertEqual([x["knob"] for x in r], ["base", "dt", "reference"])
             self.assertEqual([x["status"] for x in r], ["ran"] * 3)
+            self.assertEqual([x["jobs"] for x in r], ["1"] * 3)  # what each run recorded as it started (legs.jsonl)
             for x in r:
                 self.assertGreater(float(x["wall_time_s"]), 0)
                 self.assertGreater(float(x["particle_steps_per_s"]), 0)
@@ -56,10 +57,13 @@ class AccuracyCost(unittest.TestCase):
             self.assertLess(time.time() - t0, 60)
             # two seeds a setting: seed 1 is the run above, seed 2 runs; the reference runs once. The row is the seeds' mean,
             # SE their sd/sqrt(2), and the total error sqrt(sd^2 + bias^2), what one such run is off by
-            rc, log = script("accuracy_cost.py", *args, "--seeds", "2")
+            rc, log = script("accuracy_cost.py", *args, "--seeds", "2", "--jobs", "2")
             self.assertEqual(rc, 0, log[-3000:])
             r2 = rows(os.path.join(d, "accuracy_cost.csv"))
             self.assertEqual([(x["knob"], x["seeds"], x["status"]) for x in r2], [("base", "2", "ran; reused"), ("dt", "2", "ran; reused"), ("reference", "1", "reused")])
+            # the jobs column is what the runs ran beside, not this invocation's --jobs: the seed-2 runs two at a time, the
+            # reference as it was made, one at a time
+            self.assertEqual([x["jobs"] for x in r2], ["2", "2", "1"])
             base2 = os.path.join(d, "runs", "linear-gravity", "size-smoke-" + "-".join(a.lstrip("-") for a in TINY.split()) + "-seed-2")
             F = [float(r[0]["F_l"]), json.load(open(os.path.join(base2, "summary.json")))["interior"]["F_l"]]
             self.assertNotEqual(F[0], F[1])  # another packing

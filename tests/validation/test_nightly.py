@@ -71,6 +71,10 @@ class Nightly(unittest.TestCase):
             self.assertIn(key, e)
         self.assertEqual(e["metrics"]["exponential/interior_F_l"][1] > 0, True)  # each metric with its error
         self.assertEqual(len(rep["drift"]) > 0, True)  # compared with the earlier nights
+        # the synthetic runs recorded no conditions (no driver made them): their minutes must not plan later nights
+        self.assertEqual({r["beside_other_work"] for r in rep["runs"]}, {None})
+        self.assertEqual(e["run_minutes"], {})
+        self.assertEqual(sorted(e["run_minutes_beside_other_work"]), sorted(r["run"] for r in rep["runs"]))
 
         # the report: one file, images inline, nothing fetched from elsewhere
         with open(os.path.join(out, "report.html")) as f:
@@ -113,7 +117,17 @@ class Nightly(unittest.TestCase):
         with open(self.history) as f:
             last = json.loads(f.readlines()[-1])
         self.assertTrue(last["hard_cases_passed"])
-        self.assertIn("hard/R1.2", last["run_minutes"])
+        # its minutes plan later nights unless it ran beside other work (a loaded CI machine): then they are kept apart
+        kept, apart = "hard/R1.2" in last["run_minutes"], "hard/R1.2" in last["run_minutes_beside_other_work"]
+        self.assertEqual((kept, apart), (not row["beside_other_work"], row["beside_other_work"]))
+
+    def test_5_wall_times_beside_other_work(self):
+        legs = lambda *ls: [{"runs_at_once": j, "load_1min": x} for j, x in ls]
+        self.assertIsNone(nightly.figure.beside_other_work([]))
+        self.assertFalse(nightly.figure.beside_other_work(legs((2, 1.4))))  # the night's other run explains the load
+        self.assertFalse(nightly.figure.beside_other_work(legs((1, 0.3), (1, 0.9))))
+        self.assertTrue(nightly.figure.beside_other_work(legs((2, 3.1))))  # a test suite on the 2 cores as well
+        self.assertTrue(nightly.figure.beside_other_work(legs((1, 0.2), (1, 2.5))))  # resumed beside other work
 
     def test_2_the_plan_fits_the_budget(self):
         figs, runs, minutes = nightly.plan("reduced", None, 2.0, 2, 10.0, {})
@@ -151,11 +165,13 @@ class RunTimes(unittest.TestCase):
     def test_a_night_is_costed_by_nights_on_the_same_path(self):
         """The plan's run times come from earlier nights of the same size and path: YADE's engines, the offload on
         the CPU or on CUDA (older entries know only "gpu")."""
-        history = [{"size": "reduced", "gpu": True, "run_minutes": {"a": 1.0}},
-                   {"size": "reduced", "gpu": False, "offload": "cpu", "run_minutes": {"a": 2.0}},
-                   {"size": "reduced", "gpu": False, "offload": None, "run_minutes": {"a": 3.0, "b": 4.0}},
-                   {"size": "smoke", "gpu": False, "offload": "cpu", "run_minutes": {"a": 5.0}},
-                   {"size": "reduced", "gpu": False, "offload": "cpu", "run_minutes": {"b": 6.0}}]
+        apart = {"run_minutes_beside_other_work": {}}  # a night that knew what its runs ran beside
+        history = [dict(apart, size="reduced", gpu=True, run_minutes={"a": 1.0}),
+                   dict(apart, size="reduced", gpu=False, offload="cpu", run_minutes={"a": 2.0}),
+                   dict(apart, size="reduced", gpu=False, offload=None, run_minutes={"a": 3.0, "b": 4.0}),
+                   dict(apart, size="smoke", gpu=False, offload="cpu", run_minutes={"a": 5.0}),
+                   dict(apart, size="reduced", gpu=False, offload="cpu", run_minutes={"b": 6.0}),
+                   {"size": "reduced", "gpu": False, "offload": "cpu", "run_minutes": {"b": 60.0}}]  # it did not: unused
         self.assertEqual(nightly.measured_minutes(history, "reduced", "cuda"), {"a": 1.0})
         self.assertEqual(nightly.measured_minutes(history, "reduced", "cpu"), {"a": 2.0, "b": 6.0})
         self.assertEqual(nightly.measured_minutes(history, "reduced", None), {"a": 3.0, "b": 4.0})
