@@ -85,7 +85,7 @@ def main(argv=None):
     seeds = list(range(a.first_seed, a.first_seed + a.seeds))
     rest = [x for i, x in enumerate(extra) if x != "--size" and (i == 0 or extra[i - 1] != "--size")]
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        dirs = list(pool.map(lambda s: figure.ensure_run(a.build, a.out, size, a.flow, rest + ["--seed", str(s)], s)[0], seeds))
+        dirs = list(pool.map(lambda s: figure.ensure_run(a.build, a.out, size, a.flow, rest + ["--seed", str(s)], s, runs_at_once=a.jobs)[0], seeds))
     runs = [figure.load(d) for d in dirs]
     if a.from_series:
         runs = [recompute(d, s, r, a.skip) for d, (s, r) in zip(dirs, runs)]

@@ -298,7 +298,7 @@ def run_check(check, a):
     _, reference, variants, claim, kind = checks(flow, p)[check]
     jobs = [(flow, a.extra + extra) for _, extra in variants]
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        dirs = list(pool.map(lambda j: figure.ensure_run(a.build, a.out, a.size, j[0], j[1], a.seed, figure.offload_of(a))[0], jobs))
+        dirs = list(pool.map(lambda j: figure.ensure_run(a.build, a.out, a.size, j[0], j[1], a.seed, figure.offload_of(a), a.jobs)[0], jobs))
     summaries = []
     for d in dirs:
         with open(os.path.join(d, "summary.json")) as f:
