@@ -241,7 +241,7 @@ def measure(run, summaries, ref):
 
 
 COLS = ("flow", "knob", "setting", "seeds", "particles", "steps", "wall_time_s", "settling_wall_time_s", "particle_steps_per_s", "threads", "jobs",
-        "F_l", "F_l_sem", "F_l_sem_own", "F_l_seed_sd", "F_l_bias", "F_l_bias_sigma", "F_l_error", "F_l_error_floor", "F_s", "F_s_sem", "F_s_sem_own", "F_s_seed_sd", "F_s_bias", "F_s_bias_sigma",
+        "beside_other_work", "F_l", "F_l_sem", "F_l_sem_own", "F_l_seed_sd", "F_l_bias", "F_l_bias_sigma", "F_l_error", "F_l_error_floor", "F_s", "F_s_sem", "F_s_sem_own", "F_s_seed_sd", "F_s_bias", "F_s_bias_sigma",
         "F_s_error", "F_s_error_floor", "status")
 
 
@@ -281,14 +281,14 @@ def write_outputs(out, rows, ref_rows):
             md.append("| %s | %s | %s | | | | %s | | | |" % (r["flow"], r["knob"], r["setting"], r.get("status", "")))
             continue
         total = _fmt(r["F_l_error"]) if r["F_l_error"] is not None else ">= " + _fmt(r["F_l_error_floor"]) if r["F_l_error_floor"] is not None else "n/a"
-        md.append("| %s | %s | %s | %d | %.0f | %s | %s ± %s | %s ± %s | %s | %s ± %s |"
-                  % (r["flow"], r["knob"], r["setting"], r["particles"], r["wall_time_s"], _fmt(r["particle_steps_per_s"] and r["particle_steps_per_s"] / 1e6, "%.2f"),
+        md.append("| %s | %s | %s | %d | %.0f%s | %s | %s ± %s | %s ± %s | %s | %s ± %s |"
+                  % (r["flow"], r["knob"], r["setting"], r["particles"], r["wall_time_s"], "*" if r.get("beside_other_work") else "", _fmt(r["particle_steps_per_s"] and r["particle_steps_per_s"] / 1e6, "%.2f"),
                      _fmt(r["F_l"]), se_of(r, "l"), _fmt(r["F_l_bias"]), _fmt(r["F_l_bias_sigma"]), total, _fmt(r["F_s"]), se_of(r, "s")))
     md.append("")
     md.append("SE: the run's own standard error of its interior mean (segforce.stats); ~: the series is too short to trust that "
               "(fewer than 20 independent samples), so the looser std sqrt(tau/n), right on average and +-40 % from run to run. "
               "Over several seeds: the mean, SE = sd/sqrt(n) of the seeds, and the total error sqrt(sd^2 + bias^2) of one run; "
-              "wall time per run.")
+              "wall time per run; *: measured beside other work (figure.beside_other_work: the cores' load above the map's own runs).")
     with open(os.path.join(out, "accuracy_cost.md"), "w") as fh:
         fh.write("\n".join(md) + "\n")
     plt = figure._plt()
@@ -374,7 +374,10 @@ def main(argv=None):
         row["status"] = "; ".join(sorted(set(g[2] for g in group)))
         if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
             row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
-        row["jobs"] = runs_at_once([g[0]["out"] for g in group if g[1]])
+        outs = [g[0]["out"] for g in group if g[1]]
+        row["jobs"] = runs_at_once(outs)
+        beside = [figure.beside_other_work(figure.run_conditions(o)) for o in outs]
+        row["beside_other_work"] = None if not outs or None in beside else any(beside)
         rows.append(row)
         if r["role"] == "reference":
             ref_rows[r["flow"]] = row

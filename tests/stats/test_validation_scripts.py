@@ -35,6 +35,8 @@ class AccuracyCost(unittest.TestCase):
             self.assertEqual([x["knob"] for x in r], ["base", "dt", "reference"])
             self.assertEqual([x["status"] for x in r], ["ran"] * 3)
             self.assertEqual([x["jobs"] for x in r], ["1"] * 3)  # what each run recorded as it started (legs.jsonl)
+            for x in r:  # and so whether its wall time was measured beside other work (which depends on this machine)
+                self.assertIn(x["beside_other_work"], ("True", "False"))
             for x in r:
                 self.assertGreater(float(x["wall_time_s"]), 0)
                 self.assertGreater(float(x["particle_steps_per_s"]), 0)

@@ -125,6 +125,7 @@ class Nightly(unittest.TestCase):
         legs = lambda *ls: [{"runs_at_once": j, "load_1min": x} for j, x in ls]
         self.assertIsNone(nightly.figure.beside_other_work([]))
         self.assertFalse(nightly.figure.beside_other_work(legs((2, 1.4))))  # the night's other run explains the load
+        self.assertFalse(nightly.figure.beside_other_work(legs((2, 2.08))))  # and the lagging average of the run just ended
         self.assertFalse(nightly.figure.beside_other_work(legs((1, 0.3), (1, 0.9))))
         self.assertTrue(nightly.figure.beside_other_work(legs((2, 3.1))))  # a test suite on the 2 cores as well
         self.assertTrue(nightly.figure.beside_other_work(legs((1, 0.2), (1, 2.5))))  # resumed beside other work
