@@ -95,9 +95,10 @@ class NewRuns(unittest.TestCase):
                 self.assertEqual(d, os.path.join(root, "runs", "exponential-reduced-c-l-0.2"))
                 with open(log) as f:
                     argv = f.read().splitlines()[-1]
-                self.assertIn("scripts/exponential.py --size reduced --seed 3 --out %s --c-l 0.2" % d, argv)
+                self.assertIn("scripts/exponential.py --size reduced --seed 3 --c-l 0.2", argv)
+                self.assertTrue(argv.endswith("--out " + d), argv)
                 if expect:
-                    self.assertTrue(argv.endswith(expect), argv)
+                    self.assertIn(" %s --out " % expect, argv)
                 else:
                     self.assertNotIn("--offload", argv)
 
