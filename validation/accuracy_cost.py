@@ -133,13 +133,14 @@ def ensure_run(build, out, flow, args, launcher=(), runs_at_once=1):
     return json.load(open(summ)), "ran"
 
 
-def runs_at_once(outs):
-    """The most runs that ran at once in any leg of the runs in outs (figure.run_conditions), None where a run
-    recorded none: the map's `jobs` column, what its wall times were measured beside."""
+def measured_beside(outs):
+    """(jobs, beside_other_work) of a row from the legs its runs in outs recorded (figure.run_conditions): the most
+    runs that ran at once in any leg, and whether any was measured beside other work; (None, None) where a run
+    recorded none."""
     legs = [figure.run_conditions(o) for o in outs]
     if not outs or not all(legs):
-        return None
-    return max(leg["runs_at_once"] for ls in legs for leg in ls)
+        return None, None
+    return max(leg["runs_at_once"] for ls in legs for leg in ls), any(figure.beside_other_work(ls) for ls in legs)
 
 
 PATH_OPTIONS = ("--offload", "--offload-mode", "--gpu")  # the path's options of a flow command line: not in --base-args
@@ -374,10 +375,7 @@ def main(argv=None):
         row["status"] = "; ".join(sorted(set(g[2] for g in group)))
         if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
             row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
-        outs = [g[0]["out"] for g in group if g[1]]
-        row["jobs"] = runs_at_once(outs)
-        beside = [figure.beside_other_work(figure.run_conditions(o)) for o in outs]
-        row["beside_other_work"] = None if not outs or None in beside else any(beside)
+        row["jobs"], row["beside_other_work"] = measured_beside(r["outs"])
         rows.append(row)
         if r["role"] == "reference":
             ref_rows[r["flow"]] = row

@@ -128,11 +128,16 @@ def start_or_resume(build, out, flow, args, launcher=(), runs_at_once=1):
     resume = has_checkpoint(out)
     cmd += ["--resume", out] if resume else list(args) + ["--out", out]
     os.makedirs(out, exist_ok=True)
-    leg = dict(started=time.strftime("%Y-%m-%dT%H:%M:%S"), resumed=resume, runs_at_once=int(runs_at_once),
-               cores=os.cpu_count(), load_1min=round(os.getloadavg()[0], 2))
     with open(os.path.join(out, LEGS), "a") as f:
-        f.write(json.dumps(leg) + "\n")
+        f.write(json.dumps(dict(leg_now(runs_at_once), resumed=resume)) + "\n")
     return run_logged(cmd, out)
+
+
+def leg_now(runs_at_once):
+    """The conditions a run starts under now (one leg of run_conditions): the driver's runs at once, the cores, their
+    1-minute load."""
+    return dict(started=time.strftime("%Y-%m-%dT%H:%M:%S"), runs_at_once=int(runs_at_once), cores=os.cpu_count(),
+                load_1min=round(os.getloadavg()[0], 2))
 
 
 def run_conditions(out):

@@ -157,7 +157,7 @@ def run_hard_cases(cases, size, offload, build, out, workers):
 
     def one(case):
         shutil.rmtree(os.path.join(out, case), ignore_errors=True)
-        leg = {"runs_at_once": workers, "load_1min": round(os.getloadavg()[0], 2)}  # as figure.start_or_resume records it
+        leg = figure.leg_now(workers)
         t0 = time.time()
         r = subprocess.run([sys.executable, hard.__file__, case], capture_output=True, text=True, env=env)
         row = {"case": case, "what": hard.CASES[case][2], "passed": r.returncode == 0, "seconds": round(time.time() - t0, 1),
