@@ -101,6 +101,27 @@ class AccuracyCostPlan(unittest.TestCase):
         self.assertIn("--offload cpu|cuda (or --gpu), not in --base-args", log)
 
 
+def descendants(pid):
+    """The pids of every process below pid (Linux /proc), children first."""
+    kids = []
+    try:
+        for task in os.listdir("/proc/%d/task" % pid):  # a child is listed under the thread that forked it
+            with open("/proc/%d/task/%s/children" % (pid, task)) as fh:
+                kids += [int(k) for k in fh.read().split()]
+    except OSError:
+        pass
+    return [p for k in kids for p in [k] + descendants(k)]
+
+
+def alive(pid):
+    """Whether pid still runs: a zombie (ended, not yet reaped by whoever adopted it) counts as ended."""
+    try:
+        with open("/proc/%d/stat" % pid) as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 class DriverKilled(unittest.TestCase):
     """A driver killed outright mid-run: the run it started goes on and finishes. Once, its output went to a pipe and
     it died at its next progress line (BrokenPipeError), losing what it had done since its last checkpoint."""
@@ -111,20 +132,27 @@ class DriverKilled(unittest.TestCase):
         log = os.path.join(run, "log.txt")
         for _ in range(600):  # until the run steps (a progress line in its log), at most 10 min
             time.sleep(1)
-            if os.path.exists(log) and "steps/s" in open(log).read():
-                break
+            if os.path.exists(log):
+                with open(log) as fh:
+                    if "steps/s" in fh.read():
+                        break
             self.assertIsNone(driver.poll(), "the driver ended before its run stepped")
+        run_processes = descendants(driver.pid)
+        self.assertTrue(run_processes, "the driver has no child process")
         driver.kill()
         driver.wait()
-        summary = os.path.join(run, "summary.json")
-        for _ in range(900):
-            if os.path.exists(summary):
+        for _ in range(900):  # the run's own end, not its summary.json's arrival: forces.png and profiles.csv come after
+            if not any(alive(p) for p in run_processes):
                 break
             time.sleep(1)
-        self.assertTrue(os.path.exists(summary), open(log).read()[-2000:])
+        self.assertFalse([p for p in run_processes if alive(p)], "the run still runs after 15 min")
+        with open(log) as fh:
+            text = fh.read()
+        summary = os.path.join(run, "summary.json")
+        self.assertTrue(os.path.exists(summary), text[-2000:])
         with open(summary) as fh:
             self.assertGreater(len(json.load(fh)["layers"]), 0)
-        return open(log).read()
+        return text
 
     def test_validation_drivers_runs_outlive_them(self):
         # figure.ensure_run, every validation driver's way of making a run: its output goes to the run's console.txt
@@ -135,7 +163,8 @@ class DriverKilled(unittest.TestCase):
             code = ("import sys; sys.path.insert(0, %r); import figure; figure.ensure_run(%r, %r, 'smoke', 'linear-gravity', %r, 1, 'cpu')"
                     % (os.path.join(SRC, "validation"), os.environ["SEGFORCE_BUILD_DIR"], d, self.EXTRA))
             self.kill_the_driver_mid_run(code, run)
-            self.assertIn("t = 0.4", open(os.path.join(run, "console.txt")).read())  # its output, after the driver was gone
+            with open(os.path.join(run, "console.txt")) as fh:
+                self.assertIn("t = 0.4", fh.read())  # its output, after the driver was gone
 
     def test_a_run_whose_console_pipe_closes_goes_on(self):
         with tempfile.TemporaryDirectory() as d:
