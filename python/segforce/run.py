@@ -50,14 +50,14 @@ RESULTS_BYTES = 20e6
 
 def expected_rate(p, n, threads):
     """Particle-steps per second to expect before a run has measured its own (the first estimate and progress
-    chunk): YADE's path per thread as above; the offload's resident step on the CPU ~3 M per thread (flow a, reduced,
-    this 2-core VM), contacts only ~1.3 M; on a GPU, resident, a latency floor plus a per-sphere cost fitted to the
+    chunk): YADE's path per thread as above; the offload's resident step on the CPU ~3 M on one thread (low: flow a at
+    reduced size ran 9 M on this 2-core VM, but 30k spheres 3.7 M), contacts only ~1.3 M; on a GPU, resident, a latency floor plus a per-sphere cost fitted to the
     78, 226 and 305 M measured at 20k (H200), 140k (H100) and 250k (H200) spheres (src/offload/NOTES.md), contacts
     only ~10 M (host-bound)."""
     if p.offload == "cuda":
         return n / (1.5e-4 + n / 3.5e8) if p.resident else 1e7
-    if p.offload == "cpu":  # one thread up to 4000 spheres, whatever -j says (CpuContactSystem: threads don't pay there)
-        return (3e6 if p.resident else 1.3e6) * (threads if n > 4000 else 1)
+    if p.offload == "cpu":  # its threads only above 2000 spheres (CpuContactSystem), where two ran 1.3-1.6x one
+        return (3e6 if p.resident else 1.3e6) * (math.sqrt(threads) if n > 2000 else 1)
     return PARTICLE_STEPS_PER_S_PER_THREAD * threads
 
 

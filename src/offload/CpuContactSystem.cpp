@@ -182,7 +182,8 @@ namespace {
 		std::vector<V3>            reactions_;
 		std::vector<PlaneSums>     planeSums_;
 		std::vector<unsigned char> wallFlags_;
-		std::vector<double>        wallShear_[3], wallForce_[3]; // per plane and sphere: history, force on the sphere
+		std::vector<double>        wallShear_[3];             // per plane and sphere: shear history (zero while apart)
+		std::vector<PlaneSums>     chunkPlaneSums_;           // per chunk of spheres and plane: the step's sums
 
 		bool                       built_ = false;
 		Grid                       grid_ {};
@@ -194,6 +195,7 @@ namespace {
 		std::vector<int>           pairStart_, pairI_, pairJ_, revStart_, rev_;
 		std::vector<int>           image_;                   // per pair: j's periodic image next to i, in periods (3 each)
 		std::vector<int>           bound_, crossStart_, revCross_; // the threads' sphere ranges; per sphere: first pair crossing out, end of those crossing in
+		std::vector<int>           crossSplit_;              // the crossing stage's sphere ranges, about equal in crossing pairs
 		std::vector<std::vector<int>> found_;                 // the search's per-thread buffers
 		std::vector<unsigned char> inContact_;
 		std::vector<double>        shear_[3], normal_[3], force_[3], torque1_[3], torque2_[3], normalF_, penetration_;
@@ -354,7 +356,7 @@ namespace {
 			const std::size_t m = planes_.size() * std::size_t(n_);
 			wallFlags_.assign(m, 0);
 			for (int a = 0; a < 3; ++a)
-				wallShear_[a].assign(m, 0.), wallForce_[a].assign(m, 0.);
+				wallShear_[a].assign(m, 0.);
 			reactions_.assign(planes_.size(), zero3());
 			planeSums_.assign(planes_.size(), noPlaneSums());
 		}
@@ -470,15 +472,52 @@ namespace {
 			for (std::size_t k = 0; k < m; ++k)
 				rev_[fill[pairJ_[k]]++] = int(k);
 
-			// the threads' ranges of spheres, contiguous in index, about m / parts pairs each; a pair whose j lies past
-			// its i's range is crossing (the flows number spheres in spatial order, so few are at first)
+			// the threads' ranges of spheres, contiguous in index, each holding about as many of its own pairs (both
+			// spheres in the range: stepped by its thread), the same share (m - crossing) / parts: a range holding about
+			// m / parts of the pairs' first spheres instead leaves the crossing ones' work (a pair whose j lies past its
+			// i's range, stepped apart) to the earlier ranges. The flows number spheres in spatial order, so few pairs
+			// cross at first; more do as the bed mixes (flow a, reduced, 2 threads: 4 % of the pairs as shearing began,
+			// 16 % at its end, 1.5 s later). Then the crossing pairs, cut into `parts` pieces of about equal count for the crossing stage.
 			bound_.assign(parts + 1, n_);
 			for (int t = 0, i = 0; t < parts; ++t) {
 				while (i < n_ && std::size_t(pairStart_[i]) * parts < m * std::size_t(t)) ++i;
 				bound_[t] = t == 0 ? 0 : i;
 			}
+			findCrossing();
+			if (parts > 1) {
+				std::size_t crossing = 0;
+				for (int i = 0; i < n_; ++i)
+					crossing += pairStart_[i + 1] - crossStart_[i];
+				const std::size_t share = (m - crossing) / parts;
+				for (int t = 0, i = 0; t + 1 < parts; ++t) { // own pairs of the range [bound_[t], i): those naming a sphere below i as j
+					std::size_t own = 0;
+					for (; i < n_ && own < share; ++i)
+						for (int r = revStart_[i + 1] - 1; r >= revStart_[i] && pairI_[rev_[r]] >= bound_[t]; --r) ++own;
+					bound_[t + 1] = std::max(i, bound_[t]);
+				}
+				findCrossing();
+			}
+			crossSplit_.assign(parts + 1, n_);
+			crossSplit_[0] = 0;
+			std::size_t crossing = 0, seen = 0;
+			for (int i = 0; i < n_; ++i)
+				crossing += pairStart_[i + 1] - crossStart_[i];
+			for (int i = 0, t = 1; i < n_ && t < parts; ++i) {
+				seen += pairStart_[i + 1] - crossStart_[i];
+				while (t < parts && seen * parts >= crossing * std::size_t(t)) crossSplit_[t++] = i + 1;
+			}
+
+			built_ = true;
+			old_   = HostPairs {};
+			++timings_.rebuilds;
+		}
+
+		// Per sphere of each range in bound_: its first pair crossing out (j past the range) and the end of the pairs
+		// crossing in (i before the range) among those naming it as j.
+		void findCrossing()
+		{
 			crossStart_.resize(n_), revCross_.resize(n_);
-			for (int t = 0; t < parts; ++t)
+			for (int t = 0; t + 1 < int(bound_.size()); ++t)
 				for (int i = bound_[t]; i < bound_[t + 1]; ++i) {
 					int k = pairStart_[i];
 					while (k < pairStart_[i + 1] && pairJ_[k] < bound_[t + 1]) ++k;
@@ -487,10 +526,6 @@ namespace {
 					while (r < revStart_[i + 1] && pairI_[rev_[r]] < bound_[t]) ++r;
 					revCross_[i] = r;
 				}
-
-			built_ = true;
-			old_   = HostPairs {};
-			++timings_.rebuilds;
 		}
 
 		HostPairs takeLivePairs()
@@ -505,7 +540,7 @@ namespace {
 		// The pairs' forces summed per sphere into f (6n, SoA), in increasing pair index for every sphere: the order of a
 		// serial loop that adds each pair's force to both its spheres as it is made, which gatherBody (the GPU) keeps too,
 		// so one thread, several and the GPU give the same bits. With several threads each takes a range of spheres
-		// (bound_): pairs crossing into a later range are stepped first, apart; then each thread adds, for each of its
+		// (bound_): pairs crossing into a later range are stepped first, apart (crossSplit_ shares them out); then each thread adds, for each of its
 		// spheres, the crossing pairs from earlier ranges (they have the lowest indices among its pairs), steps its own
 		// pairs adding as it goes (no other thread touches these spheres), and adds its spheres' pairs crossing out (the
 		// highest indices: j is sorted within a sphere's pairs).
@@ -519,7 +554,7 @@ namespace {
 			}
 #pragma omp parallel for schedule(static, 1) num_threads(threads_)
 			for (int t = 0; t < parts; ++t)
-				crossingPairs(bound_[t], bound_[t + 1]);
+				crossingPairs(crossSplit_[t], crossSplit_[t + 1]);
 #pragma omp parallel for schedule(static, 1) num_threads(threads_)
 			for (int t = 0; t < parts; ++t) {
 				const PairArrays p = pairs();
@@ -622,39 +657,39 @@ namespace {
 			const double       dt = settings_.dt;
 			pack();
 			pairForces(f);
-			const int np = int(planes_.size());
+			// The plane walls: each sphere's force from them, and per chunk of kReduceChunk spheres their sums for the
+			// reaction and the lid (in increasing sphere index within a chunk, then chunk, group, total: the GPU's order),
+			// the chunks in parallel. A sphere neither touching a plane now nor before keeps its zero history unwritten.
+			const int np = int(planes_.size()), chunks = (n_ + kReduceChunk - 1) / kReduceChunk, groups = (chunks + kReduceGroup - 1) / kReduceGroup;
+			chunkPlaneSums_.assign(std::size_t(chunks) * np, noPlaneSums());
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
-			for (int q = 0; q < n_; ++q) {
-				V3 force = { f[q], f[n_ + q], f[2 * n_ + q] }, torque = { f[3 * n_ + q], f[4 * n_ + q], f[5 * n_ + q] };
-				const SphereKin b = sphereKin(s, q);
-				for (int w = 0; w < np; ++w) {
-					const std::size_t e = std::size_t(w) * n_ + q;
-					V3                sh = { wallShear_[0][e], wallShear_[1][e], wallShear_[2][e] };
-					PlaneForces       pf;
-					const bool        now = touchesPlane(planes_[w], touches_[q], mask_[q]) && planeStep(dt, planes_[w], b, wallFlags_[e] != 0, sh, pf);
-					wallFlags_[e]          = now;
-					if (!now) pf.force = pf.torque = zero3(), sh = zero3();
-					force  = force + pf.force;
-					torque = torque + pf.torque;
-					wallShear_[0][e] = sh.x, wallShear_[1][e] = sh.y, wallShear_[2][e] = sh.z;
-					wallForce_[0][e] = pf.force.x, wallForce_[1][e] = pf.force.y, wallForce_[2][e] = pf.force.z;
+			for (int c = 0; c < chunks; ++c) {
+				PlaneSums* part = chunkPlaneSums_.data() + std::size_t(c) * np;
+				for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q) {
+					V3 force = { f[q], f[n_ + q], f[2 * n_ + q] }, torque = { f[3 * n_ + q], f[4 * n_ + q], f[5 * n_ + q] };
+					const SphereKin b = sphereKin(s, q);
+					for (int w = 0; w < np; ++w) {
+						const std::size_t e       = std::size_t(w) * n_ + q;
+						const bool        touches = touchesPlane(planes_[w], touches_[q], mask_[q]), was = wallFlags_[e] != 0;
+						V3                sh      = was ? V3 { wallShear_[0][e], wallShear_[1][e], wallShear_[2][e] } : zero3();
+						PlaneForces       pf;
+						const bool        now = touches && planeStep(dt, planes_[w], b, was, sh, pf);
+						if (!now) pf.force = pf.torque = zero3(), sh = zero3();
+						if (now || was) wallFlags_[e] = now, wallShear_[0][e] = sh.x, wallShear_[1][e] = sh.y, wallShear_[2][e] = sh.z;
+						force   = force + pf.force;
+						torque  = torque + pf.torque;
+						part[w] = part[w] + planePart(touches, pf.force, mass_[q]);
+					}
+					f[q] = force.x, f[n_ + q] = force.y, f[2 * n_ + q] = force.z;
+					f[3 * n_ + q] = torque.x, f[4 * n_ + q] = torque.y, f[5 * n_ + q] = torque.z;
 				}
-				f[q] = force.x, f[n_ + q] = force.y, f[2 * n_ + q] = force.z;
-				f[3 * n_ + q] = torque.x, f[4 * n_ + q] = torque.y, f[5 * n_ + q] = torque.z;
 			}
-			const int chunks = (n_ + kReduceChunk - 1) / kReduceChunk, groups = (chunks + kReduceGroup - 1) / kReduceGroup;
-			for (int w = 0; w < np; ++w) { // reaction and lid statistics: chunk, group, total (kReduceChunk), as on the GPU
+			for (int w = 0; w < np; ++w) {
 				PlaneSums total = noPlaneSums();
 				for (int g = 0; g < groups; ++g) {
 					PlaneSums group = noPlaneSums();
-					for (int c = g * kReduceGroup; c < std::min(chunks, (g + 1) * kReduceGroup); ++c) {
-						PlaneSums part = noPlaneSums();
-						for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q) {
-							const std::size_t e = std::size_t(w) * n_ + q;
-							part = part + planePart(touchesPlane(planes_[w], touches_[q], mask_[q]), { wallForce_[0][e], wallForce_[1][e], wallForce_[2][e] }, mass_[q]);
-						}
-						group = group + part;
-					}
+					for (int c = g * kReduceGroup; c < std::min(chunks, (g + 1) * kReduceGroup); ++c)
+						group = group + chunkPlaneSums_[std::size_t(c) * np + w];
 					total = total + group;
 				}
 				planeSums_[w] = total;

@@ -609,20 +609,37 @@ TEST(Threads, OneTwoAndThreeThreadsGiveTheSameBits)
 	// pairs in increasing pair index either way, so the bits are the same, here over 300 resident steps of a settled
 	// bed under gravity on a fixed plane. The bed's spheres are numbered at random (not in spatial order, as the flows
 	// number them), so most pairs cross, some of them past the next range: three threads (on two cores) test that.
-	const bench::Bed b = settledBed(4500, 2);
-	std::vector<std::vector<double>> states;
+	// A frictional lid under a load, dragged along x, rests on the bed's top spheres (shear histories against it)
+	// and moves by the plane sums (each thread's chunks, summed in the GPU's order): its path and its reaction must
+	// be the same bits too.
+	const bench::Bed b   = settledBed(4500, 2);
+	double           top = 0;
+	for (std::size_t i = 0; i < b.size(); ++i)
+		if (b.kind[i] == 0) top = std::max(top, b.z[i] + b.r[i] - 2e-5);
+	std::vector<std::vector<double>> states, lids, reactions;
 	for (int threads : { 1, 2, 3 }) {
 		auto sys = makeCpuSystem(threads);
 		sys->configure(bench::paperSettings(b, 3e-6, 2e-4));
 		sys->setParticles(b.particles());
 		sys->setMotion(b.motion({ 0, 0, -9.81 }));
-		std::vector<PlaneWall> planes(1);
+		std::vector<PlaneWall> planes(2);
 		planes[0].side = 1, planes[0].z = 0, planes[0].tc = kTc, planes[0].lnEn = std::log(kEn), planes[0].fixed = 1;
+		planes[1].side = -1, planes[1].z = top, planes[1].tc = kTc, planes[1].lnEn = std::log(kEn), planes[1].mass = 1e-3, planes[1].applied = -0.5;
+		planes[1].tan2Friction = 0.25, planes[1].vx = 0.05;
 		sys->setPlanes(planes);
 		b.toState(sys->hostState());
-		sys->advance(300, planes);
+		std::vector<RigidWall> walls;
+		std::vector<double>    planeForces;
+		sys->advance(300, planes, walls, planeForces);
 		states.emplace_back(sys->hostState(), sys->hostState() + 9 * b.size());
+		lids.push_back({ planes[1].z, planes[1].vz });
+		reactions.push_back(planeForces);
 	}
-	EXPECT_EQ(states[0], states[1]);
-	EXPECT_EQ(states[0], states[2]);
+	EXPECT_LT(lids[0][0], top); // it came down, pressing on spheres at some steps (25 of 300: it knocks the top ones down)
+	EXPECT_GT(std::count_if(reactions[0].begin() + 300, reactions[0].end(), [](double r) { return r != 0; }), 10);
+	for (int t : { 1, 2 }) {
+		EXPECT_EQ(states[0], states[t]);
+		EXPECT_EQ(lids[0], lids[t]);
+		EXPECT_EQ(reactions[0], reactions[t]);
+	}
 }
