@@ -485,23 +485,19 @@ namespace {
 			}
 			findCrossing();
 			if (parts > 1) {
-				std::size_t crossing = 0;
-				for (int i = 0; i < n_; ++i)
-					crossing += pairStart_[i + 1] - crossStart_[i];
-				const std::size_t share = (m - crossing) / parts;
+				const std::size_t share = (m - crossingPairCount()) / parts;
 				for (int t = 0, i = 0; t + 1 < parts; ++t) { // own pairs of the range [bound_[t], i): those naming a sphere below i as j
 					std::size_t own = 0;
 					for (; i < n_ && own < share; ++i)
 						for (int r = revStart_[i + 1] - 1; r >= revStart_[i] && pairI_[rev_[r]] >= bound_[t]; --r) ++own;
-					bound_[t + 1] = std::max(i, bound_[t]);
+					bound_[t + 1] = i;
 				}
 				findCrossing();
 			}
 			crossSplit_.assign(parts + 1, n_);
 			crossSplit_[0] = 0;
-			std::size_t crossing = 0, seen = 0;
-			for (int i = 0; i < n_; ++i)
-				crossing += pairStart_[i + 1] - crossStart_[i];
+			const std::size_t crossing = crossingPairCount();
+			std::size_t       seen     = 0;
 			for (int i = 0, t = 1; i < n_ && t < parts; ++i) {
 				seen += pairStart_[i + 1] - crossStart_[i];
 				while (t < parts && seen * parts >= crossing * std::size_t(t)) crossSplit_[t++] = i + 1;
@@ -526,6 +522,14 @@ namespace {
 					while (r < revStart_[i + 1] && pairI_[rev_[r]] < bound_[t]) ++r;
 					revCross_[i] = r;
 				}
+		}
+
+		std::size_t crossingPairCount() const
+		{
+			std::size_t c = 0;
+			for (int i = 0; i < n_; ++i)
+				c += pairStart_[i + 1] - crossStart_[i];
+			return c;
 		}
 
 		HostPairs takeLivePairs()
@@ -664,7 +668,9 @@ namespace {
 			chunkPlaneSums_.assign(std::size_t(chunks) * np, noPlaneSums());
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int c = 0; c < chunks; ++c) {
-				PlaneSums* part = chunkPlaneSums_.data() + std::size_t(c) * np;
+				PlaneSums part[kMaxPlanes];
+				for (int w = 0; w < np; ++w)
+					part[w] = noPlaneSums();
 				for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q) {
 					V3 force = { f[q], f[n_ + q], f[2 * n_ + q] }, torque = { f[3 * n_ + q], f[4 * n_ + q], f[5 * n_ + q] };
 					const SphereKin b = sphereKin(s, q);
@@ -683,6 +689,7 @@ namespace {
 					f[q] = force.x, f[n_ + q] = force.y, f[2 * n_ + q] = force.z;
 					f[3 * n_ + q] = torque.x, f[4 * n_ + q] = torque.y, f[5 * n_ + q] = torque.z;
 				}
+				std::copy_n(part, np, chunkPlaneSums_.data() + std::size_t(c) * np); // once a chunk: no line shared while summing
 			}
 			for (int w = 0; w < np; ++w) {
 				PlaneSums total = noPlaneSums();

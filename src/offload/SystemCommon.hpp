@@ -167,9 +167,11 @@ inline void validateParticles(const ParticleSet& p)
 	}
 }
 
+constexpr int kMaxPlanes = 8; // plane walls a system takes (the CPU path sums them per chunk on the stack)
+
 inline void validatePlanes(const std::vector<PlaneWall>& w)
 {
-	require(w.size() <= 8, "at most 8 plane walls");
+	require(w.size() <= std::size_t(kMaxPlanes), "at most " + std::to_string(kMaxPlanes) + " plane walls");
 	for (const auto& p : w) {
 		require(p.side == 1 || p.side == -1, "a plane's side must be +1 (spheres above) or -1 (below)");
 		require(std::isfinite(p.z) && std::isfinite(p.vx) && std::isfinite(p.vy) && std::isfinite(p.vz), "plane position and velocity must be finite");
