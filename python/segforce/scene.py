@@ -144,11 +144,17 @@ def settle(p, bed, gravity=(0.0, 0.0, -5 * G0), max_time=1.0, log=print):
     newton = [e for e in O.engines if isinstance(e, NewtonIntegrator)][0]
     newton.gravity, newton.damping = gravity, 0.3
     t0, step, t = time.time(), 1000, 0.0
+    rest, shown = 2e-3 * math.sqrt(G0 * p.height), t0
     while t < max_time:
         offload.run_steps(step)
         t += step * p.time_step
-        if mean_speed(bed.ids) < 2e-3 * math.sqrt(G0 * p.height) and t > 0.02:
+        speed = mean_speed(bed.ids)
+        if speed < rest and t > 0.02:
             break
+        if time.time() - shown >= p.progress_every:  # a large bed settles for many minutes: say how far it is
+            log("settling: t = %.3f s simulated (at most %g s), mean speed %.3g m/s (settled below %.3g m/s), %.0f s wall"
+                % (t, max_time, speed, rest, time.time() - t0))
+            shown = time.time()
     newton.damping = 0.0
     top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in bed.ids)
     log("settled in %.3f s simulated (%.0f s wall); bed top at %.2f d_l (target H = %g d_l)" % (t, time.time() - t0, top / p.d_l, p.H))

@@ -26,6 +26,8 @@
 
 namespace segforce { namespace offload {
 
+constexpr int kMaxPlanes = 8; // plane walls a system takes (the CPU path sums them per chunk on the stack)
+
 // The spheres, in increasing id order. Static data: set again whenever it changes.
 struct ParticleSet {
 	std::vector<int>    id;        // caller's body ids, strictly increasing

@@ -167,8 +167,6 @@ inline void validateParticles(const ParticleSet& p)
 	}
 }
 
-constexpr int kMaxPlanes = 8; // plane walls a system takes (the CPU path sums them per chunk on the stack)
-
 inline void validatePlanes(const std::vector<PlaneWall>& w)
 {
 	require(w.size() <= std::size_t(kMaxPlanes), "at most " + std::to_string(kMaxPlanes) + " plane walls");

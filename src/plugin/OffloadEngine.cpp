@@ -97,7 +97,7 @@ void OffloadEngine::validate(bool complete) const
 	if (!std::isnan(skin) && !(skin > 0 && std::isfinite(skin))) reject("skin must be > 0 m, got " + std::to_string(skin));
 	if (planeSides.size() != planeBodies.size()) reject("planeSides needs one entry (+1 or -1) per entry of planeBodies");
 	if (!planeZ.empty() && planeZ.size() != planeBodies.size()) reject("planeZ needs one entry per plane (or none)");
-	if (planeBodies.size() > 8) reject("at most 8 planes");
+	if (planeBodies.size() > std::size_t(offload::kMaxPlanes)) reject("at most " + std::to_string(offload::kMaxPlanes) + " planes");
 	for (std::size_t k = 0; k < planeBodies.size(); ++k) {
 		if (planeSides[k] != 1 && planeSides[k] != -1) reject("planeSides entries must be +1 (spheres above) or -1 (spheres below)");
 		if (planeBodies[k] < -1) reject("planeBodies entries must be body ids or -1 (fixed plane at planeZ)");

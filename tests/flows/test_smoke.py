@@ -4,7 +4,6 @@ bounded energy and no NaN, compose exactly the engines it calls for, hold its im
 
 Usage: test_smoke.py <flow>   (runs build/yade-segforce on scripts/<flow>.py --size smoke)"""
 import json
-import math
 import os
 import subprocess
 import sys
@@ -46,6 +45,10 @@ def run_flow(flow, out, *extra):
     return r.returncode, r.stdout + r.stderr
 
 
+def EXTRA_FOR(flow):
+    return ["--sample", "0.0025", "--progress-every", "1"] if flow in ("exponential", "parabolic", "vertical-chute") else []
+
+
 class Smoke(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -53,7 +56,7 @@ class Smoke(unittest.TestCase):
         # the fixed-gap flows' pressure is asserted to 15 %: four times the default samples keep its standard error at
         # ~3 % (a layer's p fluctuates by 25-60 % between samples at this size)
         # (and progress every second, to see the gap stage's own progress lines)
-        extra = ["--sample", "0.0025", "--progress-every", "1"] if FLOW in ("exponential", "parabolic", "vertical-chute") else []
+        extra = EXTRA_FOR(FLOW)
         cls.rc, cls.log = run_flow(FLOW, cls.tmp.name, *(extra + EXTRA))
         path = os.path.join(cls.tmp.name, "summary.json")
         cls.s = {}
@@ -76,6 +79,13 @@ class Smoke(unittest.TestCase):
         self.assertGreater(self.s["checks"]["health_checks_passed"], 5)  # no escape, no NaN, no runaway speed
         for f in ("forces.png", "forces.pdf", "profiles.csv", "CHECKPOINT"):
             self.assertTrue(os.path.getsize(os.path.join(self.tmp.name, f)) > 0, f)
+
+    def test_settling_reports_its_progress(self):
+        # progress every second (the flows given it above): a bed that settles for longer says how far it is
+        if "--progress-every" not in " ".join(EXTRA_FOR(FLOW)):
+            self.skipTest("this flow runs with the default progress period")
+        self.assertGreater(self.s["settling_wall_time_s"], 3, "settling too short to show a progress line")
+        self.assertRegex(self.log, r"settling: t = [0-9.]+ s simulated \(at most 1 s\), mean speed [0-9.e+-]+ m/s")
 
     def test_engines_are_the_flows_and_no_more(self):
         self.assertEqual(self.s["engines"], engines_of(FLOW))
