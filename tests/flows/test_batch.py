@@ -3,12 +3,15 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 import unittest
 
 BUILD = os.environ["SEGFORCE_BUILD_DIR"]
 SCRIPT = os.path.join(os.environ["SEGFORCE_SOURCE_DIR"], "scripts", "linear-gravity.py")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))  # tests/
+from processes import alive  # noqa: E402
 
 
 def processes_with_env(entry):
@@ -18,11 +21,9 @@ def processes_with_env(entry):
         try:
             with open("/proc/%s/environ" % pid, "rb") as f:
                 env = f.read().split(b"\0")
-            with open("/proc/%s/stat" % pid) as f:
-                zombie = f.read().rsplit(")", 1)[1].split()[0] == "Z"
         except OSError:
             continue
-        if not zombie and any(e.decode(errors="replace").startswith(entry) for e in env):
+        if alive(pid) and any(e.decode(errors="replace").startswith(entry) for e in env):
             found.append(int(pid))
     return found
 

@@ -45,7 +45,7 @@ def run_flow(flow, out, *extra):
     return r.returncode, r.stdout + r.stderr
 
 
-def EXTRA_FOR(flow):
+def extra_for(flow):
     return ["--sample", "0.0025", "--progress-every", "1"] if flow in ("exponential", "parabolic", "vertical-chute") else []
 
 
@@ -56,7 +56,7 @@ class Smoke(unittest.TestCase):
         # the fixed-gap flows' pressure is asserted to 15 %: four times the default samples keep its standard error at
         # ~3 % (a layer's p fluctuates by 25-60 % between samples at this size)
         # (and progress every second, to see the gap stage's own progress lines)
-        extra = EXTRA_FOR(FLOW)
+        extra = extra_for(FLOW)
         cls.rc, cls.log = run_flow(FLOW, cls.tmp.name, *(extra + EXTRA))
         path = os.path.join(cls.tmp.name, "summary.json")
         cls.s = {}
@@ -82,7 +82,7 @@ class Smoke(unittest.TestCase):
 
     def test_settling_reports_its_progress(self):
         # progress every second (the flows given it above): a bed that settles for longer says how far it is
-        if "--progress-every" not in " ".join(EXTRA_FOR(FLOW)):
+        if "--progress-every" not in extra_for(FLOW):
             self.skipTest("this flow runs with the default progress period")
         self.assertGreater(self.s["settling_wall_time_s"], 3, "settling too short to show a progress line")
         self.assertRegex(self.log, r"settling: t = [0-9.]+ s simulated \(at most 1 s\), mean speed [0-9.e+-]+ m/s")

@@ -11,6 +11,9 @@ import time
 import unittest
 
 SRC = os.environ["SEGFORCE_SOURCE_DIR"]
+sys.path.insert(0, os.path.join(SRC, "tests"))
+from processes import alive, descendants  # noqa: E402
+
 TINY = "--L 4 --W 3 --H 8 --avg-start 0.01 --avg-end 0.04 --sample 0.002"
 
 
@@ -99,27 +102,6 @@ class AccuracyCostPlan(unittest.TestCase):
         rc, log = script("accuracy_cost.py", "--base-args", "--offload cpu", "--dry-run")
         self.assertEqual(rc, 2, log[-2000:])
         self.assertIn("--offload cpu|cuda (or --gpu), not in --base-args", log)
-
-
-def descendants(pid):
-    """The pids of every process below pid (Linux /proc), children first."""
-    kids = []
-    try:
-        for task in os.listdir("/proc/%d/task" % pid):  # a child is listed under the thread that forked it
-            with open("/proc/%d/task/%s/children" % (pid, task)) as fh:
-                kids += [int(k) for k in fh.read().split()]
-    except OSError:
-        pass
-    return [p for k in kids for p in [k] + descendants(k)]
-
-
-def alive(pid):
-    """Whether pid still runs: a zombie (ended, not yet reaped by whoever adopted it) counts as ended."""
-    try:
-        with open("/proc/%d/stat" % pid) as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 class DriverKilled(unittest.TestCase):
