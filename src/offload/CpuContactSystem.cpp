@@ -665,7 +665,7 @@ namespace {
 			// reaction and the lid (in increasing sphere index within a chunk, then chunk, group, total: the GPU's order),
 			// the chunks in parallel. A sphere neither touching a plane now nor before keeps its zero history unwritten.
 			const int np = int(planes_.size()), chunks = (n_ + kReduceChunk - 1) / kReduceChunk, groups = (chunks + kReduceGroup - 1) / kReduceGroup;
-			chunkPlaneSums_.assign(std::size_t(chunks) * np, noPlaneSums());
+			chunkPlaneSums_.resize(std::size_t(chunks) * np); // every entry written below, once a chunk
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int c = 0; c < chunks; ++c) {
 				PlaneSums part[kMaxPlanes];
