@@ -37,7 +37,6 @@ equal to the base's is the base run itself. --base-args adds options to every ru
 this script), but not the path (--offload)."""
 import argparse
 import concurrent.futures
-import json
 import math
 import os
 import shlex
@@ -120,17 +119,18 @@ def tag_of(args, launcher):
 def ensure_run(build, out, flow, args, launcher=(), runs_at_once=1):
     """Run flow with args into out unless it finished there already; resume it if it was interrupted. Returns
     (summary dict or None, 'reused' | 'ran' | 'refused: why')."""
-    summ = os.path.join(out, "summary.json")
-    if os.path.exists(summ):
-        s = json.load(open(summ))
-        if "layers" in s:
-            return s, "reused"
+    s = figure.finished_summary(out)
+    if s:
+        return s, "reused"
     rc, tail = figure.start_or_resume(build, out, flow, args, launcher, runs_at_once)
     if rc == 2:  # refused before it started (bad parameters, --gpu without a device)
         return None, "refused: " + (tail.strip().splitlines() or ["exit 2"])[-1]
     if rc != 0:
         raise RuntimeError("%s %s failed:\n%s" % (flow, " ".join(args), tail))
-    return json.load(open(summ)), "ran"
+    s = figure.finished_summary(out)
+    if not s:
+        raise RuntimeError("%s %s exited 0 without a finished summary.json in %s:\n%s" % (flow, " ".join(args), out, tail))
+    return s, "ran"
 
 
 def measured_beside(outs):

@@ -450,7 +450,6 @@ def natural_forces(c, run):
     """Figure 10 of the paper (ours: fig8)."""
     f = run.flow
     r = run.rows
-    ct = run.cos_theta
     if f == "e":
         for sp in ("l", "s"):
             F, bar = r["F_" + sp][run.interior], run.col("F_%s_std" % sp)[run.interior]

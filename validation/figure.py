@@ -81,12 +81,14 @@ def estimated_cost(size, flow, extra):
     return particle_steps(flow, ["--size", size] + list(extra))
 
 
-def _finished(out):
+def finished_summary(out):
+    """The summary of the run in out if it has finished (its summary.json has layers), else None."""
     summ = os.path.join(out, "summary.json")
     if not os.path.exists(summ):
-        return False
+        return None
     with open(summ) as f:
-        return "layers" in json.load(f)
+        s = json.load(f)
+    return s if "layers" in s else None
 
 
 def add_offload_options(ap):
@@ -106,7 +108,7 @@ def ensure_run(build, root, size, flow, extra, seed, offload=None, runs_at_once=
     """Run one flow unless a finished run with these options is there (or resume an interrupted one).
     Returns (directory, 'reused' | 'ran', wall seconds)."""
     out = run_dir(root, size, flow, extra)
-    if _finished(out):
+    if finished_summary(out):
         return out, "reused", 0.0
     t0 = time.time()
     args = ["--size", size, "--seed", str(seed)] + list(extra) + (["--offload", offload] if offload else [])
@@ -176,9 +178,10 @@ def run_logged(cmd, out):
         return rc, fh.read().decode(errors="replace")[-3000:]
 
 
-def ensure_runs(needed, size, jobs, build, root, seed, offload=None):
+def ensure_runs(needed, size, jobs, build, root, seed, offload=None, start=True):
     """Every distinct (flow, extra) of needed, the costliest first so that `jobs` workers finish together.
-    Returns {label: {"dir", "status", "wall_s", "error"}}; a failed run is recorded, not raised."""
+    Returns {label: {"dir", "status", "wall_s", "error"}}; a failed run is recorded, not raised. start=False starts
+    nothing: a run not finished under root has the status 'not run'."""
     distinct = {}
     for flow, extra in needed:
         distinct.setdefault(label_of(flow, extra), (flow, list(extra)))
@@ -187,6 +190,8 @@ def ensure_runs(needed, size, jobs, build, root, seed, offload=None):
 
     def one(item):
         lab, (flow, extra) = item
+        if not start and not finished_summary(run_dir(root, size, flow, extra)):
+            return lab, {"dir": run_dir(root, size, flow, extra), "status": "not run", "wall_s": None, "error": None}
         try:
             d, status, wall = ensure_run(build, root, size, flow, extra, seed, offload, runs_at_once=jobs)
             return lab, {"dir": d, "status": status, "wall_s": wall, "error": None}
@@ -439,15 +444,23 @@ def make(fig, size, runs_info, root):
     os.makedirs(out, exist_ok=True)
     needed = runs_of(fig)
     infos = [(label_of(f, e), runs_info[label_of(f, e)]) for f, e in needed]
+    not_run = [lab for lab, i in infos if i["status"] == "not run"]
+    infos = [(lab, i) for lab, i in infos if i["status"] != "not run"]
     failed = [(lab, i["error"]) for lab, i in infos if i["status"] == "failed"]
-    metrics = {"figure": fig, "paper_figure": checks.PAPER_FIGURE[fig], "size": size, "out": out}
+    metrics = {"figure": fig, "paper_figure": checks.PAPER_FIGURE[fig], "size": size, "out": out, "not_run": not_run}
+    if not infos:
+        metrics.update(passed=False, error="none of its runs has finished under %s: %s" % (root, ", ".join(not_run)), checks=[], runs=[])
+        res.write_json(os.path.join(out, "metrics.json"), metrics)
+        print("%s: FAIL, %s" % (fig, metrics["error"]), file=sys.stderr)
+        return metrics
     if failed:
         metrics.update(passed=False, error="runs failed: " + "; ".join("%s: %s" % (lab, err[-400:]) for lab, err in failed), checks=[], runs=[])
         res.write_json(os.path.join(out, "metrics.json"), metrics)
         print("%s: FAIL, %s" % (fig, metrics["error"]), file=sys.stderr)
         return metrics
     loaded = [(lab, load(i["dir"])) for lab, i in infos]
-    title = "%s (paper's figure %d), %s size" % (fig, checks.PAPER_FIGURE[fig], size)
+    title = "%s (paper's figure %d), %s size" % (fig, checks.PAPER_FIGURE[fig], size) + (", %d of %d runs (not run: %s)" % (
+        len(infos), len(needed), ", ".join(not_run)) if not_run else "")
     if fig == "fig1":
         points, curve = fig_tanh_with_dem(loaded, out)
         image = os.path.join(out, "fig_tanh")
@@ -482,7 +495,8 @@ def make(fig, size, runs_info, root):
     })
     res.write_json(os.path.join(out, "metrics.json"), metrics)
     n_req = sum(1 for f in found if f["required"] and f["status"] != "n/a")
-    print("%s: %s (%d required checks, %d failed; %d advisory) -> %s" % (fig, "PASS" if passed else "FAIL", n_req, len(failures),
+    print("%s: %s%s (%d required checks, %d failed; %d advisory) -> %s" % (fig, "PASS" if passed else "FAIL",
+          " for the runs that finished (not run: %s)" % ", ".join(not_run) if not_run else "", n_req, len(failures),
           sum(1 for f in found if not f["required"]), out))
     return metrics
 
@@ -497,11 +511,15 @@ def main(argv=None):
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")),
                     help="build directory holding yade-segforce (default $SEGFORCE_BUILD_DIR or build/)")
     ap.add_argument("--out", default=os.path.join(SRC, "results", "figures"))
+    ap.add_argument("--finished-only", action="store_true",
+                    help="start no run: draw and check each figure with its runs that have finished under --out (e.g. "
+                         "paper-size runs made on a GPU machine and copied into --out/runs/), the others listed as not run")
     a = ap.parse_args(argv)
-    if not os.access(os.path.join(a.build, "yade-segforce"), os.X_OK):
+    if not a.finished_only and not os.access(os.path.join(a.build, "yade-segforce"), os.X_OK):
         ap.error("no launcher %s: build the project or pass --build" % os.path.join(a.build, "yade-segforce"))
     figs = FIGURES if a.figure == "all" else [a.figure]
-    info = ensure_runs([run for f in figs for run in runs_of(f)], a.size, a.jobs, a.build, a.out, a.seed, offload_of(a))
+    info = ensure_runs([run for f in figs for run in runs_of(f)], a.size, a.jobs, a.build, a.out, a.seed, offload_of(a),
+                       start=not a.finished_only)
     made = [make(f, a.size, info, a.out) for f in figs]
     return 0 if all(m["passed"] for m in made) else 1
 

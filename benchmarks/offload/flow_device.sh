@@ -23,7 +23,7 @@ rc=$?
 echo "$FLOW exit $rc after $(( $(date +%s) - T0 )) s" | tee -a "$OUT/gpu.txt"
 grep -v "^Welcome\|^Using\|^TCP\|^XMLRPC\|^Running\|^\[segforce [0-9:]*\] t = " "$OUT/stdout.txt" | tail -25
 grep "^\[segforce [0-9:]*\] t = " "$OUT/stdout.txt" | tail -3
-for f in log.txt summary.json profiles.csv; do [ -f "$RUN_DIR/$f" ] && cp "$RUN_DIR/$f" "$OUT/"; done
+for f in log.txt summary.json profiles.csv series.npz; do [ -f "$RUN_DIR/$f" ] && cp "$RUN_DIR/$f" "$OUT/"; done
 if [ -f "$RUN_DIR/CHECKPOINT" ]; then # the current checkpoint's meta (time, costs so far) and its size
   C=$RUN_DIR/checkpoints/$(cat "$RUN_DIR/CHECKPOINT")
   cp "$C/meta.json" "$OUT/checkpoint_meta.json"

@@ -103,5 +103,26 @@ class NewRuns(unittest.TestCase):
                     self.assertNotIn("--offload", argv)
 
 
+class FinishedOnly(unittest.TestCase):
+    """--finished-only: a figure from the runs that finished (paper-size runs made elsewhere and copied in), the
+    others listed as not run and never started (the launcher does not exist)."""
+
+    def test_a_figure_from_one_of_its_four_runs(self):
+        with tempfile.TemporaryDirectory() as root:
+            synthetic.write(root, "paper", "linear-gravity", [], synthetic.summary("linear-gravity", truth("linear-gravity"), size="paper"))
+            info = figure.ensure_runs(figure.runs_of("fig3"), "paper", 2, "/nonexistent", root, 1, start=False)
+            self.assertEqual(info["linear-gravity"]["status"], "reused")
+            self.assertEqual(sorted(lab for lab, i in info.items() if i["status"] == "not run"), ["exponential", "exponential-gravity", "parabolic"])
+            m = figure.make("fig3", "paper", info, root)
+            self.assertEqual(m["not_run"], ["exponential", "parabolic", "exponential-gravity"])
+            self.assertEqual([r["run"] for r in m["runs"]], ["linear-gravity"])
+            self.assertTrue(m["checks"])
+            self.assertTrue(all(c.get("run") in (None, "linear-gravity") for c in m["checks"]), m["checks"])
+            self.assertTrue(os.path.getsize(m["image"]) > 10000)
+            m = figure.make("fig8", "paper", figure.ensure_runs(figure.runs_of("fig8"), "paper", 1, "/nonexistent", root, 1, start=False), root)
+            self.assertFalse(m["passed"])
+            self.assertIn("none of its runs has finished", m["error"])
+
+
 if __name__ == "__main__":
     unittest.main(verbosity=2)

@@ -10,7 +10,6 @@ import sys
 import tempfile
 import unittest
 
-import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SRC = os.environ.get("SEGFORCE_SOURCE_DIR", os.path.dirname(os.path.dirname(HERE)))
