@@ -3,8 +3,8 @@ set(SEGFORCE_LAUNCHER ${CMAKE_BINARY_DIR}/yade-segforce)
 
 # segforce_yade_test(<name> <script> [LABELS ...]): a unittest script run inside YADE.
 function(segforce_yade_test name script)
-  cmake_parse_arguments(T "" "TIMEOUT" "LABELS" ${ARGN})
-  add_test(NAME ${name} COMMAND ${SEGFORCE_LAUNCHER} -n -x ${CMAKE_CURRENT_SOURCE_DIR}/${script})
+  cmake_parse_arguments(T "" "TIMEOUT" "LABELS;LAUNCHER_ARGS" ${ARGN})
+  add_test(NAME ${name} COMMAND ${SEGFORCE_LAUNCHER} ${T_LAUNCHER_ARGS} -n -x ${CMAKE_CURRENT_SOURCE_DIR}/${script})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 600)
   endif()

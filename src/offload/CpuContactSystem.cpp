@@ -1,10 +1,12 @@
 // The CPU reference of the contact offload (and its fallback where there is no GPU): the steps of
 // ContactSystem.hpp as OpenMP loops over the per-element functions of Algorithm.hpp. The CUDA system runs the
 // same functions as kernels; every sum has a fixed order, so the two agree bit for bit.
+#include "offload/LayerSums.hpp"
 #include "offload/SystemCommon.hpp"
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <numeric>
@@ -298,11 +300,12 @@ namespace {
 			const int               groups = perSlab ? grid_.n[2] : int(cellStart_.size()), parts = par_ ? threads_ : 1;
 			const int               slab   = perSlab ? grid_.n[0] * grid_.n[1] : 1;
 			out.resize(groups);
-			threadRanges_.assign(std::size_t(parts) * groups, emptyRange());
+			threadRanges_.resize(std::size_t(parts) * groups);
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int t = 0; t < parts; ++t) {
 				CellRange* r  = threadRanges_.data() + std::size_t(t) * groups;
 				const int  lo = int(long(n_) * t / parts), hi = int(long(n_) * (t + 1) / parts);
+				std::fill(r, r + groups, emptyRange()); // each thread clears its own block
 				for (int i = lo; i < hi; ++i)
 					addDisplacement(r[cellOfSphere_[i] / slab], s, i, ref_.data(), n_);
 			}
@@ -315,15 +318,18 @@ namespace {
 			}
 		}
 
-		// out[c] = union of in over the cells within 2 of c along every axis (periodic or clamped as the grid is).
+		// out[c] = union of in over the cells within 2 of c along every axis (periodic or clamped as the grid is). In a
+		// sheared bed the slabs' test above is quiet only for a few steps after a build, so this runs most steps: each
+		// pass in parallel over cells (each entry written once; min and max are exact, so the bits do not depend on it).
 		void neighbourhood(const std::vector<CellRange>& in, std::vector<CellRange>& out)
 		{
 			out = in;
 			for (int axis = 0; axis < 3; ++axis) {
-				pass_.assign(out.size(), emptyRange());
+				pass_.resize(out.size());
 				const int n[3] = { grid_.n[0], grid_.n[1], grid_.n[2] }, stride = axis == 0 ? 1 : (axis == 1 ? n[0] : n[0] * n[1]);
 				const int len = n[axis];
 				const CellSpan probe = cellSpan(grid_, axis, 0, 2);
+#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 				for (int c = 0; c < int(out.size()); ++c) {
 					const int coord = (c / stride) % len, base = c - coord * stride;
 					const CellSpan sp = probe.all ? probe : cellSpan(grid_, axis, coord, 2);
@@ -705,40 +711,24 @@ namespace {
 		}
 
 		// Resident mode: the restoring and stabilizing forces, added to the contact forces.
+		std::vector<double> layerPartial_, layerSums_;
 		void addFields(double* f)
 		{
 			const SphereArrays s = spheres();
-			std::vector<double> sums;
-			if (hasLrf_) { // per-layer sums of z: chunk, group, total (kReduceChunk), as on the GPU
-				const int S = 2 * lrf_.nLayers, chunks = (n_ + kReduceChunk - 1) / kReduceChunk, groups = (chunks + kReduceGroup - 1) / kReduceGroup;
-				std::vector<double> partial(std::size_t(chunks) * S, 0.);
-				// one pass over each chunk: every slot's sum still adds its members in increasing index from 0, as
-				// layerChunkSum (one slot a call, the GPU's way) does, so the bits are the same
+			if (hasLrf_) { // per-layer sums of z in the GPU's order (LayerSums.hpp: the bits of layerChunkSum's)
 				const int* layer = lrf_.layer.data();
 				const int* large = lrf_.large.data();
-#pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
-				for (int c = 0; c < chunks; ++c) {
-					double* part = partial.data() + std::size_t(c) * S;
-					for (int q = c * kReduceChunk; q < std::min(n_, (c + 1) * kReduceChunk); ++q) {
-						const int e = layerSlot(layer[q], large[q]); // layerChunkSum matches only slots 0 .. S-1
-						if (e >= 0 && e < S) part[e] += s.z[q];
-					}
-				}
-				sums.assign(S, 0.);
-				for (int e = 0; e < S; ++e)
-					for (int g = 0; g < groups; ++g) {
-						double group = 0;
-						for (int c = g * kReduceGroup; c < std::min(chunks, (g + 1) * kReduceGroup); ++c)
-							group += partial[std::size_t(c) * S + e];
-						sums[e] += group;
-					}
+				orderedSlotSums(
+				    n_, 2 * lrf_.nLayers, [&](int q) { return s.z[q]; }, [&](int q) { return layerSlot(layer[q], large[q]); }, threads_, par_,
+				    layerPartial_, layerSums_);
 			}
+			const double* sums = layerSums_.data();
 			const bool extra = !motion_.force.empty();
 #pragma omp parallel for schedule(static) num_threads(threads_) if (par_)
 			for (int q = 0; q < n_; ++q) {
 				if (extra) f[q] += motion_.force[q].x, f[n_ + q] += motion_.force[q].y, f[2 * n_ + q] += motion_.force[q].z;
 				if (hasLrf_)
-					f[2 * n_ + q] += restoringForce(lrf_.k, sums.data(), lrf_.nLarge.data(), lrf_.nSmall.data(), lrf_.layer[q], lrf_.large[q]);
+					f[2 * n_ + q] += restoringForce(lrf_.k, sums, lrf_.nLarge.data(), lrf_.nSmall.data(), lrf_.layer[q], lrf_.large[q]);
 				if (hasVps_ && vps_.member[q]) {
 					const int    nt = int(vps_.u.size());
 					const double z  = s.z[q];

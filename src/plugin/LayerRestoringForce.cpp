@@ -1,6 +1,7 @@
 #include "LayerRestoringForce.hpp"
 
 #include "OffloadEngine.hpp"
+#include "offload/LayerSums.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -86,33 +87,21 @@ void LayerRestoringForce::computeForces()
 	const int    nt      = threads();
 	const bool   par     = n > 4000 && nt > 1;
 	const int    used    = par ? nt : 1;
-	// Per-thread partial sums of z (species-major), reduced in thread order: deterministic for a given
-	// thread count, so a reloaded scene reproduces the same bits.
-	std::vector<double> partial(std::size_t(used) * 2 * nLayers, 0.);
-	int                 missing = -1;
-#pragma omp parallel num_threads(used) if (par)
-	{
-		double* local = &partial[std::size_t(omp_get_thread_num()) * 2 * nLayers];
-#pragma omp for schedule(static)
-		for (int i = 0; i < n; ++i) {
-			if (abi::erased(scene, spheres_[i])) {
-#pragma omp atomic write
-				missing = spheres_[i].id;
-				continue;
-			}
-			local[2 * layer_[i] + large_[i]] += abi::pos(spheres_[i])[2];
-		}
-	}
+	int          missing = -1;
+#pragma omp parallel for schedule(static) num_threads(used) if (par) reduction(max : missing)
+	for (int i = 0; i < n; ++i)
+		if (abi::erased(scene, spheres_[i])) missing = std::max(missing, spheres_[i].id);
 	if (missing >= 0)
 		throw std::runtime_error(std::string(pyName) + ": body #" + std::to_string(missing) + " was erased while it belongs to a layer");
+	// the sums of z per (layer, species) in the offload's one order (offload/LayerSums.hpp): the same bits for any
+	// thread count (a partial sum per thread gave runs on 1 and 2 threads other last bits of the measured F)
+	offload::orderedSlotSums(
+	    n, 2 * nLayers, [&](int i) { return abi::pos(spheres_[i])[2]; }, [&](int i) { return 2 * layer_[i] + large_[i]; }, used, par,
+	    partial_, sums_);
 
 	resL_.assign(nLayers, 0), resS_.assign(nLayers, 0), zMean_.assign(nLayers, NaN);
 	for (int l = 0; l < nLayers; ++l) {
-		double sumS = 0, sumL = 0;
-		for (int t = 0; t < used; ++t) {
-			sumS += partial[(std::size_t(t) * nLayers + l) * 2];
-			sumL += partial[(std::size_t(t) * nLayers + l) * 2 + 1];
-		}
+		const double sumS = sums_[2 * l], sumL = sums_[2 * l + 1];
 		if (nL_[l] + nS_[l] > 0) zMean_[l] = (sumL + sumS) / (nL_[l] + nS_[l]);
 		if (nL_[l] == 0 || nS_[l] == 0) continue; // one species only: nothing to restore
 		const double dz = sumL / nL_[l] - sumS / nS_[l];
@@ -202,8 +191,21 @@ py::dict LayerRestoringForce::profile() const
 	py::list z, zMean, nl, ns, cl, resL, resS, fl, flStd, fs, fsStd, cnt, residual;
 	const double cosT = cosTheta();
 	auto mean = [](double sum, long n) { return n > 0 ? sum / n : NaN; };
-	auto stdev = [](double sum, double sum2, long n) {
-		return n > 1 ? std::sqrt(std::max(0., (sum2 - sum * sum / n) / (n - 1))) : NaN;
+	// the standard deviation in two passes over the kept series (their mean, then the squared deviations from it):
+	// the one-pass (sum2 - sum^2/n)/(n - 1) cancels, to ~1e-7 of F for samples that all agree (a frozen bed); it is
+	// the fallback only where the series do not hold every sample
+	const std::size_t L = nL_.size(), K = sampleTime_.size();
+	const bool        kept = seriesFl_.size() == K * L && seriesFs_.size() == K * L;
+	auto stdev = [&](const std::vector<double>& series, double sum, double sum2, std::size_t l, long n) {
+		if (n < 2) return NaN;
+		if (!kept) return std::sqrt(std::max(0., (sum2 - sum * sum / n) / (n - 1)));
+		const double m  = sum / n;
+		double       ss = 0;
+		for (std::size_t k = 0; k < K; ++k) {
+			const double x = series[k * L + l];
+			if (!std::isnan(x)) ss += (x - m) * (x - m);
+		}
+		return std::sqrt(ss / (n - 1));
 	};
 	for (std::size_t l = 0; l < nL_.size(); ++l) {
 		const long   n  = samples_[l];
@@ -216,9 +218,9 @@ py::dict LayerRestoringForce::profile() const
 		resL.append(mean(sumResL_[l], n));
 		resS.append(mean(sumResS_[l], n));
 		fl.append(Fl);
-		flStd.append(stdev(sumFl_[l], sumFl2_[l], n));
+		flStd.append(stdev(seriesFl_, sumFl_[l], sumFl2_[l], l, n));
 		fs.append(Fs);
-		fsStd.append(stdev(sumFs_[l], sumFs2_[l], n));
+		fsStd.append(stdev(seriesFs_, sumFs_[l], sumFs2_[l], l, n));
 		cnt.append(n);
 		residual.append(cl_[l] * Fl + (1 - cl_[l]) * Fs - cosT);
 	}

@@ -82,6 +82,7 @@ private:
 	// derived, not saved: the members' SphereBody (rebuilt from id_ after O.load); scratch of each step
 	std::vector<abi::SphereBody> spheres_;
 	std::vector<double>          resL_, resS_, zMean_;
+	std::vector<double>          partial_, sums_; // scratch of computeForces (chunk partial sums, the per-slot totals)
 
 	bool   isLarge(const abi::SphereBody& b) const;
 	void   assign();

@@ -86,6 +86,60 @@ class FrozenConfiguration(unittest.TestCase):
         self.assertAlmostEqual(lrf.profile()["cos_theta"], math.cos(0.5), places=15)
 
 
+def chunk_ordered_sums(z, slot, slots, chunk=256, group=32):
+    """Per-slot sums in the offload's one order (offload/LayerSums.hpp): in index order within a chunk of 256, then
+    the chunks of a group of 32 in order, then the groups in order (Python floats are IEEE doubles: the same bits)."""
+    n = len(z)
+    chunks = (n + chunk - 1) // chunk
+    part = [[0.0] * slots for _ in range(chunks)]
+    for c in range(chunks):
+        for q in range(c * chunk, min(n, (c + 1) * chunk)):
+            part[c][slot[q]] += float(z[q])
+    sums = [0.0] * slots
+    for e in range(slots):
+        for g in range(0, chunks, group):
+            grp = 0.0
+            for c in range(g, min(chunks, g + group)):
+                grp += part[c][e]
+            sums[e] += grp
+    return sums
+
+
+def forces_from_sums(sums, layer, large, k):
+    f = np.zeros(len(layer))
+    for l in np.unique(layer):
+        nL, nS = int(((layer == l) & large).sum()), int(((layer == l) & ~large).sum())
+        dz = sums[2 * l + 1] / nL - sums[2 * l] / nS
+        f[(layer == l) & large], f[(layer == l) & ~large] = -k * dz / nL, k * dz / nS
+    return f
+
+
+class ThreadCount(unittest.TestCase):
+    """The layers' sums have one order whatever the threads (this file runs with -j 3): 9000 spheres make 36 chunks,
+    two groups, and layers that straddle the threads' index ranges. A partial sum per thread, as before, gave runs on
+    1 and 2 threads other last bits of the measured F (flow (a), 2.7e5 spheres, 2026-12-22)."""
+
+    def test_one_two_and_three_threads_apply_the_same_bits_in_the_offloads_order(self):
+        if O.numThreads < 3:
+            self.skipTest("needs yade -j 3 (tests/engines/CMakeLists.txt)")
+        ids, large = frozen_mixture(n=9000, box=(0.06, 0.04, 0.05), seed=11)
+        eng = LayerRestoringForce(k=100.0, radiusThreshold=1.5e-3, gravityZ=-G0, layerThickness=0.01, zBottom=0.0, label="lrf_threads")
+        O.engines = [ForceResetter(), eng]
+        z = np.array([O.bodies[i].state.pos[2] for i in ids])
+        layer = np.floor(z / 0.01).astype(int)
+        slot, S = list(2 * layer + large.astype(int)), 2 * (int(layer.max()) + 1)
+        want = forces_from_sums(chunk_ordered_sums(z, slot, S), layer, large, 100.0)
+        for t in (1, 2, 3):
+            eng.ompThreads = t
+            steps(1)
+            self.assertEqual(list(applied_fz(ids)), list(want), "%d thread(s)" % t)
+        # the test tells orders apart: two halves summed apart, then added (a thread's partial sums), differ here
+        h = len(z) // 2
+        halves = [a + b for a, b in zip(chunk_ordered_sums(z[:h], slot[:h], S, chunk=h, group=1),
+                                        chunk_ordered_sums(z[h:], slot[h:], S, chunk=len(z) - h, group=1))]
+        self.assertNotEqual(list(forces_from_sums(halves, layer, large, 100.0)), list(want))
+
+
 class Membership(unittest.TestCase):
     def setUp(self):
         self.ids, self.large = frozen_mixture(n=300, seed=11)

@@ -173,6 +173,19 @@ class Scaling(unittest.TestCase):
             self.assertGreater(float(r[1]["wall_per_simulated_s"]), float(r[0]["wall_per_simulated_s"]))  # more spheres cost more
             self.assertIn("cpu-j1", log)
             self.assertGreater(os.path.getsize(os.path.join(d, "scaling.png")), 1000)
+            # --plan names the runs as the driver keeps them (what a GPU machine runs by plan is reused here) and
+            # gives the flow script the options the driver would
+            rc, plan = script("scaling.py", "--spheres", "300,900", "--threads", "1", "--duration", "0.005", "--out", d, "--plan")
+            self.assertEqual(rc, 0, plan)
+            lines = [ln.split() for ln in plan.splitlines()]
+            self.assertEqual(sorted(ln[0] for ln in lines), sorted(os.listdir(os.path.join(d, "runs"))))
+            for ln in lines:
+                self.assertEqual(ln[1], "linear-gravity")
+                with open(os.path.join(d, "runs", ln[0], "summary.json")) as fh:
+                    self.assertEqual(json.load(fh)["params"]["avg_end"], 0.005)
+                self.assertIn("--avg-end 0.005", " ".join(ln[2:]))
+            rc, log = script("scaling.py", "--spheres", "300,900", "--threads", "1", "--duration", "0.005", "--out", d)
+            self.assertEqual([x["status"] for x in rows(os.path.join(d, "scaling.csv"))], ["reused", "reused"], log[-2000:])
 
 
 if __name__ == "__main__":
