@@ -485,9 +485,11 @@ def make(fig, size, runs_info, root):
         found = c.results
     else:
         found = checks.figure_checks(fig, size, data)
-    passed, failures = checks.verdict(found)
+    checks_passed, failures = checks.verdict(found)
+    passed = checks_passed and not not_run  # a figure short of some of its runs does not pass as a whole
     metrics.update({
-        "passed": passed, "failures": [f["id"] for f in failures], "checks": found, "image": image + ".png",
+        "passed": passed, "checks_passed": checks_passed, "partial": bool(not_run), "failures": [f["id"] for f in failures],
+        "checks": found, "image": image + ".png",
         "wall_time_s": time.time() - t0,
         "runs": [{"run": lab, "dir": info["dir"], "status": info["status"], "particles": s["particles"], "samples": s["samples"],
                   "wall_time_s": s["wall_time_s"], "versions": s.get("versions"), "metrics": checks.run_metrics(d)}
@@ -495,8 +497,9 @@ def make(fig, size, runs_info, root):
     })
     res.write_json(os.path.join(out, "metrics.json"), metrics)
     n_req = sum(1 for f in found if f["required"] and f["status"] != "n/a")
-    print("%s: %s%s (%d required checks, %d failed; %d advisory) -> %s" % (fig, "PASS" if passed else "FAIL",
-          " for the runs that finished (not run: %s)" % ", ".join(not_run) if not_run else "", n_req, len(failures),
+    print("%s: %s (%d required checks, %d failed; %d advisory) -> %s" % (
+          fig, ("PARTIAL: its checks %s for the runs that finished (not run: %s)" % ("pass" if checks_passed else "FAIL", ", ".join(not_run)))
+          if not_run else "PASS" if passed else "FAIL", n_req, len(failures),
           sum(1 for f in found if not f["required"]), out))
     return metrics
 

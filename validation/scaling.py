@@ -71,9 +71,10 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (their timings then share the machine)")
     ap.add_argument("--build", default=os.environ.get("SEGFORCE_BUILD_DIR", os.path.join(SRC, "build")))
     ap.add_argument("--out", default=os.path.join(SRC, "results", "scaling"))
-    ap.add_argument("--plan", action="store_true", help="print each run as 'tag flow options' and stop (for a machine "
-                    "that runs the flow scripts but not this driver, e.g. the GPU machine: benchmarks/offload/plan_device.sh; "
-                    "its summary.json files, put into --out/runs/<tag>, are then reused)")
+    ap.add_argument("--plan", nargs="?", const="all", choices=("all", "cpu", "gpu"), default=None,
+                    help="print the runs (all, or those of one device) as 'tag threads flow options' and stop: for a machine "
+                    "that runs the flow scripts but not this driver, e.g. the GPU machine (benchmarks/offload/plan_device.sh); "
+                    "their summary.json files, put into --out/runs/<tag>, are then reused")
     a = ap.parse_args(argv)
     import shlex
     extra = shlex.split(a.base_args)
@@ -90,7 +91,8 @@ def main(argv=None):
             runs.append(dict(n=n, box=(L, W, H), device=dev, threads=j, args=args, out=os.path.join(a.out, "runs", tag)))
     if a.plan:
         for r in runs:
-            print(os.path.basename(r["out"]), a.flow, " ".join(r["args"]))
+            if a.plan in ("all", r["device"]):
+                print(os.path.basename(r["out"]), r["threads"], a.flow, " ".join(shlex.quote(x) for x in r["args"]))
         return
     os.makedirs(a.out, exist_ok=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:

@@ -3,7 +3,8 @@
 // (Algorithm.hpp: within a chunk of kReduceChunk spheres in index order, then the chunks of a group of kReduceGroup
 // in order, then the groups in order), the chunks in parallel. Floating-point addition is not associative, so an
 // order that followed the threads (a partial sum per thread) would give other bits for another thread count; this
-// one gives the same bits for any count, in the CPU path (CpuContactSystem) and in LayerRestoringForce.
+// one gives the same bits for any count, in the CPU path (CpuContactSystem, over its spheres) and in
+// LayerRestoringForce (over its members).
 #include "offload/Algorithm.hpp"
 
 #include <algorithm>

@@ -93,8 +93,9 @@ void LayerRestoringForce::computeForces()
 		if (abi::erased(scene, spheres_[i])) missing = std::max(missing, spheres_[i].id);
 	if (missing >= 0)
 		throw std::runtime_error(std::string(pyName) + ": body #" + std::to_string(missing) + " was erased while it belongs to a layer");
-	// the sums of z per (layer, species) in the offload's one order (offload/LayerSums.hpp): the same bits for any
-	// thread count (a partial sum per thread gave runs on 1 and 2 threads other last bits of the measured F)
+	// the sums of z per (layer, species) by the offload's chunk / group / total scheme over the members' index
+	// (offload/LayerSums.hpp): the same bits for any thread count (a partial sum per thread gave runs on 1 and 2
+	// threads other last bits of the measured F)
 	offload::orderedSlotSums(
 	    n, 2 * nLayers, [&](int i) { return abi::pos(spheres_[i])[2]; }, [&](int i) { return 2 * layer_[i] + large_[i]; }, used, par,
 	    partial_, sums_);
@@ -192,8 +193,9 @@ py::dict LayerRestoringForce::profile() const
 	const double cosT = cosTheta();
 	auto mean = [](double sum, long n) { return n > 0 ? sum / n : NaN; };
 	// the standard deviation in two passes over the kept series (their mean, then the squared deviations from it):
-	// the one-pass (sum2 - sum^2/n)/(n - 1) cancels, to ~1e-7 of F for samples that all agree (a frozen bed); it is
-	// the fallback only where the series do not hold every sample
+	// the one-pass (sum2 - sum^2/n)/(n - 1) cancels, to ~1e-7 of F for samples that all agree (a frozen bed). The
+	// series hold every sample (sample() pushes one value per layer, assign() clears them with the sums, both are
+	// saved); the one-pass form is only a guard against a mismatched size
 	const std::size_t L = nL_.size(), K = sampleTime_.size();
 	const bool        kept = seriesFl_.size() == K * L && seriesFs_.size() == K * L;
 	auto stdev = [&](const std::vector<double>& series, double sum, double sum2, std::size_t l, long n) {

@@ -120,8 +120,8 @@ class ThreadCount(unittest.TestCase):
     1 and 2 threads other last bits of the measured F (flow (a), 2.7e5 spheres, 2026-12-22)."""
 
     def test_one_two_and_three_threads_apply_the_same_bits_in_the_offloads_order(self):
-        if O.numThreads < 3:
-            self.skipTest("needs yade -j 3 (tests/engines/CMakeLists.txt)")
+        # tests/engines/CMakeLists.txt starts this file with -j 3; with fewer the engine would quietly run on fewer
+        self.assertGreaterEqual(O.numThreads, 3, "run this file with yade -j 3")
         ids, large = frozen_mixture(n=9000, box=(0.06, 0.04, 0.05), seed=11)
         eng = LayerRestoringForce(k=100.0, radiusThreshold=1.5e-3, gravityZ=-G0, layerThickness=0.01, zBottom=0.0, label="lrf_threads")
         O.engines = [ForceResetter(), eng]

@@ -180,10 +180,10 @@ class Scaling(unittest.TestCase):
             lines = [ln.split() for ln in plan.splitlines()]
             self.assertEqual(sorted(ln[0] for ln in lines), sorted(os.listdir(os.path.join(d, "runs"))))
             for ln in lines:
-                self.assertEqual(ln[1], "linear-gravity")
+                self.assertEqual(ln[1:3], ["1", "linear-gravity"])
                 with open(os.path.join(d, "runs", ln[0], "summary.json")) as fh:
                     self.assertEqual(json.load(fh)["params"]["avg_end"], 0.005)
-                self.assertIn("--avg-end 0.005", " ".join(ln[2:]))
+                self.assertIn("--avg-end 0.005", " ".join(ln[3:]))
             rc, log = script("scaling.py", "--spheres", "300,900", "--threads", "1", "--duration", "0.005", "--out", d)
             self.assertEqual([x["status"] for x in rows(os.path.join(d, "scaling.csv"))], ["reused", "reused"], log[-2000:])
 

@@ -116,6 +116,9 @@ class FinishedOnly(unittest.TestCase):
             m = figure.make("fig3", "paper", info, root)
             self.assertEqual(m["not_run"], ["exponential", "parabolic", "exponential-gravity"])
             self.assertEqual([r["run"] for r in m["runs"]], ["linear-gravity"])
+            self.assertTrue(m["partial"])
+            self.assertTrue(m["checks_passed"], m["failures"])  # the synthetic run holds the paper's claims
+            self.assertFalse(m["passed"])  # but the figure lacks three of its runs
             self.assertTrue(m["checks"])
             self.assertTrue(all(c.get("run") in (None, "linear-gravity") for c in m["checks"]), m["checks"])
             self.assertTrue(os.path.getsize(m["image"]) > 10000)
