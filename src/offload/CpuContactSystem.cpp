@@ -117,6 +117,7 @@ namespace {
 		void advance(int steps, std::vector<PlaneWall>& planes, std::vector<RigidWall>& walls, std::vector<double>& planeForces) override
 		{
 			require(motion_.inertia.size() == std::size_t(n_), "setMotion() before advance()");
+			require(n_ > 0 || steps <= 0, "advance() with no spheres: a scene without spheres has nothing to offload");
 			std::vector<double> f(6 * std::size_t(n_));
 			planeForces.assign(planes_.size() * std::size_t(std::max(steps, 0)), 0.);
 			takeRigidWallMotion(walls, walls_);

@@ -530,6 +530,7 @@ namespace {
 		void advance(int steps, std::vector<PlaneWall>& planes, std::vector<RigidWall>& walls, std::vector<double>& planeForces) override
 		{
 			require(hasMotion_, "setMotion() before advance()");
+			require(n_ > 0 || steps <= 0, "advance() with no spheres: a scene without spheres has nothing to offload");
 			uploadState();
 			uploadPlanes();
 			takeRigidWallMotion(walls, walls_);
@@ -543,7 +544,7 @@ namespace {
 			fields_.sums = layerSums_.get(), fields_.layer = layer_.get(), fields_.large = large_.get();
 			fields_.nLarge = nLarge_.get(), fields_.nSmall = nSmall_.get(), fields_.u = tableU_.get(), fields_.kv = tableKv_.get(), fields_.member = member_.get();
 			const int chunks = (n_ + kReduceChunk - 1) / kReduceChunk;
-			for (int s = 0; s < steps && n_ > 0; ++s) {
+			for (int s = 0; s < steps; ++s) {
 				checkAndBuild();
 				contactsPhase_.begin(stream_);
 				contactStep();
@@ -977,6 +978,16 @@ extern "C" __attribute__((visibility("default"))) int segforce_cuda_probe(char* 
 	}
 	if (prop.major < 6) {
 		copyText(info, len, std::string(prop.name) + " is too old (compute capability < 6.0: no double atomics)");
+		return 0;
+	}
+	// The library holds code for SEGFORCE_CUDA_ARCHITECTURES only: a device of another capability would fail at
+	// its first launch. Asking for one kernel's attributes finds that out here, with a message that says the fix.
+	cudaFuncAttributes attr;
+	if (cudaFuncGetAttributes(&attr, segforce::offload::kIntegrate) != cudaSuccess) {
+		cudaGetLastError();
+		copyText(info, len, std::string(prop.name) + " (compute capability " + std::to_string(prop.major) + "." + std::to_string(prop.minor)
+		                            + ") has no code in this build: configure with -DSEGFORCE_CUDA_ARCHITECTURES=" + std::to_string(prop.major)
+		                            + std::to_string(prop.minor));
 		return 0;
 	}
 	copyText(info, len, std::string(prop.name) + ", compute capability " + std::to_string(prop.major) + "." + std::to_string(prop.minor) + ", "

@@ -519,6 +519,22 @@ TEST(RigidWall, LidOfSpheresFallsUnderItsLoadAndMembersFollow)
 	EXPECT_THROW(sys->setRigidWalls({ w, twice }), std::invalid_argument);
 }
 
+TEST(Motion, AdvanceWithoutSpheresIsRefused)
+{
+	// the CUDA system cannot launch over zero spheres; both systems refuse alike rather than one moving its planes
+	const bench::Bed b = bench::looseBed(200, 2.0, 4e-3, 0.4, 1);
+	bench::Bed       none;
+	none.L[0] = b.L[0], none.L[1] = b.L[1], none.L[2] = b.L[2];
+	auto sys = makeCpuSystem(1);
+	sys->configure(bench::paperSettings(b, 3e-6, 2e-4));
+	sys->setParticles(none.particles());
+	sys->setMotion(none.motion({ 0, 0, -9.81 }));
+	std::vector<PlaneWall> planes;
+	sys->setPlanes(planes);
+	EXPECT_THROW(sys->advance(1, planes), std::invalid_argument);
+	EXPECT_NO_THROW(sys->advance(0, planes));
+}
+
 TEST(Fields, RestoringForcesCancelPerLayerAndStabilizerPulls)
 {
 	bench::Bed  b = settledBed(1500, 1);
