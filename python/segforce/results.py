@@ -189,7 +189,11 @@ def interior_error(values, layers):
     """(mean_error's estimate, se, own) of the mean of the per-sample interior means of a force's series (values: per
     layer, per sample; layers: indices). se is mean_error's own SE where it gives one (own = True), else the looser
     std sqrt(tau/n) of stats.standard_error with the tau it measured (own = False; NaN where there is no tau either)."""
-    x = stats.profile_mean_series(values, layers)
+    return mean_series_error(stats.profile_mean_series(values, layers))
+
+
+def mean_series_error(x):
+    """interior_error's (estimate, se, own) from the series x of the per-sample interior means."""
     e = stats.mean_error(x)
     std = float(np.std(x, ddof=1)) if len(x) > 1 else math.nan
     se, own = stats.standard_error(e.sem, std, e.tau, len(x))
@@ -227,12 +231,13 @@ def interior_means(rows, series=None):
         layers = np.nonzero(inner)[0]
         for sp in ("l", "s"):
             values = series.get("F_" + sp, [])
-            e, se, own = interior_error(values, layers) if len(values) >= len(rows["z"]) else (None, math.nan, False)
+            x = stats.profile_mean_series(values, layers) if len(values) >= len(rows["z"]) else None
+            e, se, own = mean_series_error(x) if x is not None else (None, math.nan, False)
             out["F_%s_sem" % sp] = e.sem if e and math.isfinite(e.sem) else None
             out["F_%s_se" % sp], out["F_%s_se_own" % sp] = (se if math.isfinite(se) else None), own
             out["F_%s_tau" % sp] = e.tau if e and math.isfinite(e.tau) else None
             out["F_%s_sem_reason" % sp] = e.reason if e else "no time series recorded"
-            b = stats.blocking_error(stats.profile_mean_series(values, layers)) if e else None
+            b = stats.blocking_error(x) if e else None
             out["F_%s_sem_blocking" % sp] = b.sem if b and b.reliable else None  # a cross-check of the first
     return out
 
