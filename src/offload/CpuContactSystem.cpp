@@ -63,6 +63,8 @@ namespace {
 			resizeWallArrays();
 			built_ = false;
 			old_   = std::move(kept);
+			motion_ = Motion {}; // the old set's inertia and blocked axes: setMotion() again before advance() (as CUDA)
+			oldSet_ = GivenForOldSet { !walls_.empty(), hasLrf_ || hasVps_ };
 		}
 
 		void setPlanes(const std::vector<PlaneWall>& planes) override
@@ -95,7 +97,7 @@ namespace {
 
 		void setFields(const LayerRestoring* lrf, const StreamwiseStabilizer* vps) override
 		{
-			hasLrf_ = lrf != nullptr, hasVps_ = vps != nullptr;
+			hasLrf_ = lrf != nullptr, hasVps_ = vps != nullptr, oldSet_.fields = false;
 			if (lrf) {
 				require(lrf->layer.size() == std::size_t(n_) && lrf->large.size() == std::size_t(n_), "layer arrays must have one entry per sphere");
 				require(int(lrf->nLarge.size()) == lrf->nLayers && int(lrf->nSmall.size()) == lrf->nLayers, "layer counts must have nLayers entries");
@@ -111,13 +113,15 @@ namespace {
 		void setRigidWalls(const std::vector<RigidWall>& walls) override
 		{
 			validateRigidWalls(walls, n_);
-			walls_ = walls;
+			walls_ = walls, oldSet_.walls = false;
 		}
+		GivenForOldSet oldSet_;
 
 		void advance(int steps, std::vector<PlaneWall>& planes, std::vector<RigidWall>& walls, std::vector<double>& planeForces) override
 		{
 			require(motion_.inertia.size() == std::size_t(n_), "setMotion() before advance()");
 			require(n_ > 0 || steps <= 0, "advance() with no spheres: a scene without spheres has nothing to offload");
+			oldSet_.check();
 			std::vector<double> f(6 * std::size_t(n_));
 			planeForces.assign(planes_.size() * std::size_t(std::max(steps, 0)), 0.);
 			takeRigidWallMotion(walls, walls_);

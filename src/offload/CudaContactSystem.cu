@@ -335,6 +335,13 @@ namespace {
 		const V3  v = bodies[memberWall[k]].vel;
 		st[3 * n + q] = v.x, st[4 * n + q] = v.y, st[5 * n + q] = v.z;
 	}
+	// the lowest index of a sphere with a non-finite position, into *first (set to n before): the CPU's build check
+	__global__ void kFirstNonFinite(int n, const double* state, int* first)
+	{
+		const int i = blockIdx.x * blockDim.x + threadIdx.x;
+		if (i < n && !(isfinite(state[i]) && isfinite(state[n + i]) && isfinite(state[2 * std::size_t(n) + i]))) atomicMin(first, i);
+	}
+
 	__global__ void kIntegrate(int n, double dt, V3 g, double damping, const double* mass, const double* inertia, const unsigned* blocked, const double* f,
 	                           double* st)
 	{
@@ -432,6 +439,7 @@ namespace {
 			built_     = false;
 			hasMotion_ = false; // its per-sphere arrays were the old set's: setMotion() again before advance() (as the CPU)
 			old_       = std::move(kept);
+			oldSet_    = GivenForOldSet { !walls_.empty(), fields_.lrf || fields_.vps };
 		}
 
 		void setPlanes(const std::vector<PlaneWall>& planes) override
@@ -487,7 +495,7 @@ namespace {
 		void setFields(const LayerRestoring* lrf, const StreamwiseStabilizer* vps) override
 		{
 			fields_ = FieldArrays {};
-			fields_.lrf = lrf != nullptr, fields_.vps = vps != nullptr;
+			fields_.lrf = lrf != nullptr, fields_.vps = vps != nullptr, oldSet_.fields = false;
 			if (lrf) {
 				require(lrf->layer.size() == std::size_t(n_) && lrf->large.size() == std::size_t(n_), "layer arrays must have one entry per sphere");
 				require(int(lrf->nLarge.size()) == lrf->nLayers && int(lrf->nSmall.size()) == lrf->nLayers, "layer counts must have nLayers entries");
@@ -512,7 +520,7 @@ namespace {
 		void setRigidWalls(const std::vector<RigidWall>& walls) override
 		{
 			validateRigidWalls(walls, n_);
-			walls_ = walls;
+			walls_ = walls, oldSet_.walls = false;
 			std::vector<int> start(1, 0), members, memberWall;
 			maxChunks_ = 1;
 			for (std::size_t w = 0; w < walls.size(); ++w) {
@@ -531,6 +539,7 @@ namespace {
 		{
 			require(hasMotion_, "setMotion() before advance()");
 			require(n_ > 0 || steps <= 0, "advance() with no spheres: a scene without spheres has nothing to offload");
+			oldSet_.check();
 			uploadState();
 			uploadPlanes();
 			takeRigidWallMotion(walls, walls_);
@@ -699,6 +708,7 @@ namespace {
 		DeviceArray<double>   inertia_;
 		DeviceArray<unsigned> blocked_;
 		FieldArrays           fields_ {};
+		GivenForOldSet        oldSet_;
 		int                   nLayers_ = 0;
 		DeviceArray<int>      layer_, large_, nLarge_, nSmall_, member_;
 		DeviceArray<double>   layerPartial_, layerGroups_, layerSums_, tableU_, tableKv_;
@@ -783,6 +793,7 @@ namespace {
 		{
 			std::size_t bytes = 0;
 			f(static_cast<void*>(nullptr), bytes);
+			if (bytes > temp_.size()) SF_CUDA(cudaStreamSynchronize(stream_)); // growing frees the old buffer: the queued work may still use it
 			temp_.reserve(std::max(temp_.size(), bytes));
 			f(static_cast<void*>(temp_.get()), bytes);
 		}
@@ -815,6 +826,16 @@ namespace {
 		void build()
 		{
 			const SphereArrays s = spheres();
+			if (n_ > 0) { // as the CPU's build: a non-finite position stops the run here, before its NaN spreads through the pairs
+				flag_.reserve(1);
+				*hostFlag_ = n_;
+				SF_CUDA(cudaMemcpyAsync(flag_.get(), hostFlag_, sizeof(int), cudaMemcpyHostToDevice, stream_));
+				kFirstNonFinite<<<blocks(n_), kBlock, 0, stream_>>>(n_, state_.get(), flag_.get());
+				SF_LAUNCH("non-finite check");
+				SF_CUDA(cudaMemcpyAsync(hostFlag_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
+				SF_CUDA(cudaStreamSynchronize(stream_));
+				if (*hostFlag_ < n_) require(false, "sphere #" + std::to_string(ids_[*hostFlag_]) + " has a non-finite position");
+			}
 			// bounds and largest radius on the host: radii are static, positions needed only in open space
 			double rMax = 0;
 			for (double r : radiusHost_)

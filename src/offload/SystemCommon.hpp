@@ -140,6 +140,18 @@ inline void require(bool ok, const std::string& what)
 	if (!ok) throw std::invalid_argument("contact offload: " + what);
 }
 
+// What setParticles() leaves behind: rigid walls and fields name spheres by index in the set they were given for,
+// so after a new set advance() refuses until they are given again (both systems alike; before, the CPU would have
+// indexed its old arrays and CUDA written past its buffers).
+struct GivenForOldSet {
+	bool walls = false, fields = false;
+	void check() const
+	{
+		require(!walls, "the rigid walls were given for the previous sphere set: setRigidWalls() again after setParticles()");
+		require(!fields, "the fields were given for the previous sphere set: setFields() again after setParticles()");
+	}
+};
+
 inline void validateSettings(const Settings& s)
 {
 	require(s.dt > 0 && std::isfinite(s.dt), "the time step must be > 0 s, got " + std::to_string(s.dt));

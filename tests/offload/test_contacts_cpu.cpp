@@ -535,6 +535,66 @@ TEST(Motion, AdvanceWithoutSpheresIsRefused)
 	EXPECT_NO_THROW(sys->advance(0, planes));
 }
 
+TEST(Motion, ANewSphereSetNeedsItsMotionWallsAndFieldsAgain)
+{
+	// rigid walls and fields name spheres by index: after setParticles() advance() refuses until each is given again
+	bench::Bed  b   = settledBed(1500, 1);
+	auto        sys = makeCpuSystem(1);
+	ParticleSet p   = b.particles();
+	sys->configure(bench::paperSettings(b, 3e-6, 2e-4));
+	sys->setParticles(p);
+	std::vector<PlaneWall> planes;
+	sys->setPlanes(planes);
+	b.toState(sys->hostState());
+	RigidWall w;
+	for (std::size_t i = 0; i < b.size(); ++i)
+		if (b.kind[i] == 1) w.members.push_back(int(i)), w.mass += p.mass[i];
+	ASSERT_FALSE(w.members.empty());
+	LayerRestoring lr;
+	lr.k = 100, lr.nLayers = 1, lr.layer.assign(b.size(), -1), lr.large.assign(b.size(), 0), lr.nLarge = { 0 }, lr.nSmall = { 0 };
+	auto giveAll = [&] { sys->setMotion(b.motion({ 0, 0, -9.81 })), sys->setRigidWalls({ w }), sys->setFields(&lr, nullptr); };
+	giveAll();
+	std::vector<RigidWall> walls;
+	std::vector<double>    forces;
+	ASSERT_NO_THROW(sys->advance(2, planes, walls, forces));
+	sys->setParticles(p);
+	b.toState(sys->hostState());
+	auto refusal = [&] {
+		try {
+			sys->advance(1, planes, walls, forces);
+		} catch (const std::invalid_argument& e) {
+			return std::string(e.what());
+		}
+		return std::string("no refusal");
+	};
+	EXPECT_NE(refusal().find("setMotion()"), std::string::npos);
+	sys->setMotion(b.motion({ 0, 0, -9.81 }));
+	EXPECT_NE(refusal().find("setRigidWalls() again"), std::string::npos);
+	sys->setRigidWalls({ w });
+	EXPECT_NE(refusal().find("setFields() again"), std::string::npos);
+	sys->setFields(&lr, nullptr);
+	EXPECT_NO_THROW(sys->advance(1, planes, walls, forces));
+}
+
+TEST(NeighbourList, NonFinitePositionStopsTheBuild)
+{
+	bench::Bed b   = settledBed(1500, 1);
+	auto       sys = makeCpuSystem(1);
+	sys->configure(bench::paperSettings(b, 3e-6, 2e-4));
+	sys->setParticles(b.particles());
+	sys->setMotion(b.motion({ 0, 0, -9.81 }));
+	std::vector<PlaneWall> planes;
+	sys->setPlanes(planes);
+	b.toState(sys->hostState());
+	sys->hostState()[2 * b.size() + 7] = std::nan("");
+	try {
+		sys->advance(1, planes);
+		ADD_FAILURE() << "a NaN position was stepped";
+	} catch (const std::invalid_argument& e) {
+		EXPECT_NE(std::string(e.what()).find("sphere #7 has a non-finite position"), std::string::npos) << e.what();
+	}
+}
+
 TEST(Fields, RestoringForcesCancelPerLayerAndStabilizerPulls)
 {
 	bench::Bed  b = settledBed(1500, 1);

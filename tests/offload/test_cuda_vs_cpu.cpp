@@ -7,6 +7,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <string>
+
 #include <algorithm>
 #include <cstdio>
 
@@ -224,6 +227,36 @@ TEST(CudaVsCpu, OpenSpaceAgrees)
 	std::vector<PlaneWall> p;
 	cpu->advance(200, p), gpu->advance(200, p);
 	expectSame(cpu->hostState(), gpu->hostState(), 9 * c.bed.size(), "state");
+}
+
+TEST(CudaVsCpu, BothRefuseANonFinitePositionAndAStaleSet)
+{
+	Case c   = makeCase(2000, 17);
+	auto cpu = makeCpuSystem(0), gpu = cuda();
+	ASSERT_TRUE(gpu);
+	for (ContactSystem* s : { cpu.get(), gpu.get() }) {
+		prepare(*s, c, true);
+		s->hostState()[2 * c.bed.size() + 11] = std::nan(""); // z of sphere 11
+		std::vector<PlaneWall> p = c.planes;
+		std::string            why;
+		try {
+			s->advance(1, p);
+		} catch (const std::invalid_argument& e) {
+			why = e.what();
+		}
+		EXPECT_NE(why.find("sphere #11 has a non-finite position"), std::string::npos) << why;
+		// a new set without its fields given again is refused before any step
+		s->setParticles(c.bed.particles());
+		s->setMotion(c.bed.motion({ 0, 0, -9.81 }));
+		c.bed.toState(s->hostState());
+		why.clear();
+		try {
+			s->advance(1, p);
+		} catch (const std::invalid_argument& e) {
+			why = e.what();
+		}
+		EXPECT_NE(why.find("setFields() again"), std::string::npos) << why;
+	}
 }
 
 int main(int argc, char** argv)
