@@ -7,11 +7,10 @@
 
 #include <gtest/gtest.h>
 
-#include <cmath>
-#include <string>
-
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <string>
 
 using namespace segforce::offload;
 
