@@ -531,7 +531,12 @@ TEST(Motion, AdvanceWithoutSpheresIsRefused)
 	sys->setMotion(none.motion({ 0, 0, -9.81 }));
 	std::vector<PlaneWall> planes;
 	sys->setPlanes(planes);
-	EXPECT_THROW(sys->advance(1, planes), std::invalid_argument);
+	try {
+		sys->advance(1, planes);
+		ADD_FAILURE() << "a step over no spheres was taken";
+	} catch (const std::invalid_argument& e) {
+		EXPECT_NE(std::string(e.what()).find("advance() with no spheres"), std::string::npos) << e.what();
+	}
 	EXPECT_NO_THROW(sys->advance(0, planes));
 }
 
