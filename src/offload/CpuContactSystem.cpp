@@ -382,7 +382,7 @@ namespace {
 					lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
 				rMax = std::max(rMax, radius_[i]);
 				if (!(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2])))
-					require(false, "sphere #" + std::to_string(ids_[i]) + " has a non-finite position"); // the message only when it is needed
+					require(false, nonFinitePosition(ids_[i])); // the message only when it is needed
 			}
 			if (n_ == 0) rMax = 1, lo[0] = lo[1] = lo[2] = hi[0] = hi[1] = hi[2] = 0;
 			// the histories to carry: the live list if there is one, else those set aside (new set, O.load)

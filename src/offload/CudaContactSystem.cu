@@ -834,7 +834,7 @@ namespace {
 				SF_LAUNCH("non-finite check");
 				SF_CUDA(cudaMemcpyAsync(hostFlag_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
 				SF_CUDA(cudaStreamSynchronize(stream_));
-				if (*hostFlag_ < n_) require(false, "sphere #" + std::to_string(ids_[*hostFlag_]) + " has a non-finite position");
+				if (*hostFlag_ < n_) require(false, nonFinitePosition(ids_[*hostFlag_]));
 			}
 			// bounds and largest radius on the host: radii are static, positions needed only in open space
 			double rMax = 0;

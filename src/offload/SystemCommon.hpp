@@ -140,6 +140,9 @@ inline void require(bool ok, const std::string& what)
 	if (!ok) throw std::invalid_argument("contact offload: " + what);
 }
 
+// The refusal of a build that meets a non-finite position (both systems: the CPU's loop, CUDA's kFirstNonFinite).
+inline std::string nonFinitePosition(int id) { return "sphere #" + std::to_string(id) + " has a non-finite position"; }
+
 // What setParticles() leaves behind: rigid walls and fields name spheres by index in the set they were given for,
 // so after a new set advance() refuses until they are given again (both systems alike; before, the CPU would have
 // indexed its old arrays and CUDA written past its buffers).

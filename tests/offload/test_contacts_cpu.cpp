@@ -4,6 +4,7 @@
 #include "Beds.hpp"
 
 #include "offload/SystemCommon.hpp"
+#include "Refusal.hpp"
 
 #include <gtest/gtest.h>
 
@@ -531,12 +532,8 @@ TEST(Motion, AdvanceWithoutSpheresIsRefused)
 	sys->setMotion(none.motion({ 0, 0, -9.81 }));
 	std::vector<PlaneWall> planes;
 	sys->setPlanes(planes);
-	try {
-		sys->advance(1, planes);
-		ADD_FAILURE() << "a step over no spheres was taken";
-	} catch (const std::invalid_argument& e) {
-		EXPECT_NE(std::string(e.what()).find("advance() with no spheres"), std::string::npos) << e.what();
-	}
+	const std::string why = refusalOf([&] { sys->advance(1, planes); });
+	EXPECT_NE(why.find("advance() with no spheres"), std::string::npos) << why;
 	EXPECT_NO_THROW(sys->advance(0, planes));
 }
 
@@ -564,14 +561,7 @@ TEST(Motion, ANewSphereSetNeedsItsMotionWallsAndFieldsAgain)
 	ASSERT_NO_THROW(sys->advance(2, planes, walls, forces));
 	sys->setParticles(p);
 	b.toState(sys->hostState());
-	auto refusal = [&] {
-		try {
-			sys->advance(1, planes, walls, forces);
-		} catch (const std::invalid_argument& e) {
-			return std::string(e.what());
-		}
-		return std::string("no refusal");
-	};
+	auto refusal = [&] { return refusalOf([&] { sys->advance(1, planes, walls, forces); }); };
 	EXPECT_NE(refusal().find("setMotion()"), std::string::npos);
 	sys->setMotion(b.motion({ 0, 0, -9.81 }));
 	EXPECT_NE(refusal().find("setRigidWalls() again"), std::string::npos);
@@ -592,12 +582,8 @@ TEST(NeighbourList, NonFinitePositionStopsTheBuild)
 	sys->setPlanes(planes);
 	b.toState(sys->hostState());
 	sys->hostState()[2 * b.size() + 7] = std::nan("");
-	try {
-		sys->advance(1, planes);
-		ADD_FAILURE() << "a NaN position was stepped";
-	} catch (const std::invalid_argument& e) {
-		EXPECT_NE(std::string(e.what()).find("sphere #7 has a non-finite position"), std::string::npos) << e.what();
-	}
+	const std::string why = refusalOf([&] { sys->advance(1, planes); });
+	EXPECT_NE(why.find("sphere #7 has a non-finite position"), std::string::npos) << why;
 }
 
 TEST(Fields, RestoringForcesCancelPerLayerAndStabilizerPulls)

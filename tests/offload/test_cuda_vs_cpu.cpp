@@ -4,6 +4,7 @@
 #include "Beds.hpp"
 
 #include "offload/SystemCommon.hpp"
+#include "Refusal.hpp"
 
 #include <gtest/gtest.h>
 
@@ -237,23 +238,13 @@ TEST(CudaVsCpu, BothRefuseANonFinitePositionAndAStaleSet)
 		prepare(*s, c, true);
 		s->hostState()[2 * c.bed.size() + 11] = std::nan(""); // z of sphere 11
 		std::vector<PlaneWall> p = c.planes;
-		std::string            why;
-		try {
-			s->advance(1, p);
-		} catch (const std::invalid_argument& e) {
-			why = e.what();
-		}
+		std::string            why = refusalOf([&] { s->advance(1, p); });
 		EXPECT_NE(why.find("sphere #11 has a non-finite position"), std::string::npos) << why;
 		// a new set without its fields given again is refused before any step
 		s->setParticles(c.bed.particles());
 		s->setMotion(c.bed.motion({ 0, 0, -9.81 }));
 		c.bed.toState(s->hostState());
-		why.clear();
-		try {
-			s->advance(1, p);
-		} catch (const std::invalid_argument& e) {
-			why = e.what();
-		}
+		why = refusalOf([&] { s->advance(1, p); });
 		EXPECT_NE(why.find("setFields() again"), std::string::npos) << why;
 	}
 }
