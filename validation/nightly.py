@@ -28,7 +28,6 @@ import json
 import os
 import platform
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -59,24 +58,6 @@ def git_commit():
         return c, dirty
     except (OSError, subprocess.CalledProcessError):
         return "unknown", False
-
-
-def machine():
-    m = {"hostname": socket.gethostname(), "platform": platform.platform(), "cores": os.cpu_count()}
-    try:
-        with open("/proc/cpuinfo") as f:
-            m["cpu"] = next((l.split(":", 1)[1].strip() for l in f if l.startswith("model name")), "")
-        with open("/proc/meminfo") as f:
-            m["memory_GiB"] = round(int(next(l for l in f if l.startswith("MemTotal")).split()[1]) / 2 ** 20, 1)
-    except (OSError, StopIteration):
-        pass
-    try:
-        gpus = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20)
-        if gpus.returncode == 0 and gpus.stdout.strip():
-            m["gpus"] = gpus.stdout.strip().splitlines()
-    except (OSError, subprocess.TimeoutExpired):
-        pass
-    return m
 
 
 def versions(figs):
@@ -287,7 +268,7 @@ def main(argv=None):
             (minutes_beside if h["beside_other_work"] else minutes)[hard_label(h["case"])] = h["seconds"] / 60
     rep = {
         "passed": passed, "date": stamp.isoformat(timespec="seconds"), "commit": commit, "dirty": dirty, "size": a.size,
-        "machine": machine(), "versions": versions(made),
+        "machine": res.machine(), "versions": versions(made),
         "plan": {"figures": figs, "estimated_minutes": round(estimate, 1), "budget_hours": a.budget_hours, "workers": a.cores,
                  "ref_run_minutes": a.ref_run_minutes, "offload": offload, "runs_dir": root, "history": a.history},
         "times": {"runs_s": round(t_runs, 1), "hard_cases_s": round(t_hard, 1), "total_s": round(time.time() - t0, 1)},

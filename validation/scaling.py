@@ -58,6 +58,13 @@ def fit_exponent(n, y):
     return float(coef[0]), math.sqrt(s2 / ((x - x.mean()) ** 2).sum()), float(coef[1])
 
 
+def machine_of(s, device):
+    """The processor a run's timing belongs to, from its summary.json: the GPU for a GPU run, else the CPU model;
+    '' for a run made before summaries recorded their machine."""
+    m = s.get("machine") or {}
+    return (m.get("gpu") if device == "gpu" else m.get("cpu")) or ""
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="validation/scaling.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--flow", default="linear-gravity")
@@ -97,16 +104,17 @@ def main(argv=None):
     os.makedirs(a.out, exist_ok=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
         done = list(pool.map(lambda r: ensure_run(a.build, r["out"], a.flow, r["args"], ["-j", str(r["threads"])], a.jobs), runs))
-    lines = ["target_spheres,spheres,L,W,H,device,threads,jobs,steps,particle_steps_per_s,wall_per_simulated_s,settling_wall_s,status"]
+    lines = ["target_spheres,spheres,L,W,H,device,threads,jobs,steps,particle_steps_per_s,wall_per_simulated_s,settling_wall_s,machine,status"]
     series = {}
     for r, (s, status) in zip(runs, done):
         if not s:
-            lines.append("%d,,%g,%g,%g,%s,%d,%d,,,,,\"%s\"" % (r["n"], *r["box"], r["device"], r["threads"], a.jobs, status))
+            lines.append("%d,,%g,%g,%g,%s,%d,%d,,,,,,\"%s\"" % (r["n"], *r["box"], r["device"], r["threads"], a.jobs, status))
             continue
         run_wall = s["wall_time_s"] - s["settling_wall_time_s"]
         per_sim = run_wall / s["params"]["avg_end"]
-        lines.append("%d,%d,%g,%g,%g,%s,%d,%d,%d,%.6g,%.6g,%.4g,%s" % (r["n"], s["particles"], *r["box"], r["device"], r["threads"], a.jobs,
-                                                                   s["steps"], s["particle_steps_per_s"], per_sim, s["settling_wall_time_s"], status))
+        lines.append("%d,%d,%g,%g,%g,%s,%d,%d,%d,%.6g,%.6g,%.4g,\"%s\",%s" % (r["n"], s["particles"], *r["box"], r["device"], r["threads"], a.jobs,
+                                                                   s["steps"], s["particle_steps_per_s"], per_sim, s["settling_wall_time_s"],
+                                                                   machine_of(s, r["device"]), status))
         series.setdefault((r["device"], r["threads"]), []).append((s["particles"], s["particle_steps_per_s"], per_sim))
     with open(os.path.join(a.out, "scaling.csv"), "w") as fh:
         fh.write("\n".join(lines) + "\n")

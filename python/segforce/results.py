@@ -4,6 +4,9 @@ import csv
 import json
 import math
 import os
+import platform
+import socket
+import subprocess
 
 import numpy as np
 
@@ -286,6 +289,32 @@ def state_summary(p, bed, rows):
     return out
 
 
+def machine(threads=None, gpu=None):
+    """Where a run or a report was made: host, platform, cores, CPU model, memory; the run's threads (-j) and GPU
+    (the offload's device description, for a run on the CUDA path) where given, else the GPUs nvidia-smi lists.
+    Timings mean nothing without it: the same run is 2x apart between this project's VM and a GPU host's cores."""
+    m = {"hostname": socket.gethostname(), "platform": platform.platform(), "cores": os.cpu_count()}
+    try:
+        with open("/proc/cpuinfo") as f:
+            m["cpu"] = next((l.split(":", 1)[1].strip() for l in f if l.startswith("model name")), "")
+        with open("/proc/meminfo") as f:
+            m["memory_GiB"] = round(int(next(l for l in f if l.startswith("MemTotal")).split()[1]) / 2 ** 20, 1)
+    except (OSError, StopIteration):
+        pass
+    if threads is not None:
+        m["threads"] = threads
+    if gpu is not None:
+        m["gpu"] = gpu
+        return m
+    try:
+        gpus = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20)
+        if gpus.returncode == 0 and gpus.stdout.strip():
+            m["gpus"] = gpus.stdout.strip().splitlines()
+    except (OSError, subprocess.TimeoutExpired):
+        pass
+    return m
+
+
 def summary(p, bed, fields, forces, run_info, lid_heights, lid_pressure_over_P0=None, series=None):
     """summary.json's content and the per-layer rows of a finished run, from the sampler's fields, the restoring
     force's profile() and series() and what the driver measured of the run itself (run_info: versions, steps,
@@ -301,7 +330,7 @@ def summary(p, bed, fields, forces, run_info, lid_heights, lid_pressure_over_P0=
         "H": bed.H, "H_over_d_l": bed.H / p.d_l, "cos_theta": cos_theta, "samples": fields["samples"], "engines": run_info["engines"],
         "lid": lid_summary(lid_heights, lid_pressure_over_P0), "checks": {"health_checks_passed": run_info["health_checks_passed"]},
         "interior": interior_means(rows, series), "state": state_summary(p, bed, rows), "steady": run_info.get("steady"),
-        "cost": run_info.get("cost"),
+        "cost": run_info.get("cost"), "machine": run_info.get("machine"),
         "layers": [{c: rows[c][i] for c in COLUMNS} for i in range(len(rows["z"]))],
         "unreliable_layers": [{"layer": i, "z": rows["z"][i], "reasons": r} for i, r in enumerate(rows["reasons"]) if r],
     }

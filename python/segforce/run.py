@@ -418,7 +418,9 @@ class Run:
         run_info = {"versions": {"segforce": segforce.__version__, "yade": yade.config.version, "python": sys.version.split()[0]},
                     "steps": steps_done(p), "wall_time_s": self.wall_used + self.wall_now(), "settling_wall_time_s": self.settle_wall,
                     "engines": [e.__class__.__name__ for e in O.engines], "health_checks_passed": self.escape_checks,
-                    "diagnostics": self.diag.summary(p.d_s), "steady": steady_state, "cost": self.cost_split()}
+                    "diagnostics": self.diag.summary(p.d_s), "steady": steady_state, "cost": self.cost_split(),
+                    # the last leg's machine (a resumed run's earlier legs may have run elsewhere: legs.jsonl)
+                    "machine": results.machine(O.numThreads, offload.available()[1] if p.offload == "cuda" else None)}
         summary, rows = results.summary(p, self.bed, sampler.result(), forces, run_info, self.lid, lid_pressure, series=series)
         why = results.write_run(self.out, summary, rows)
         if why:

@@ -6,7 +6,8 @@ intersections): streamwise velocity u, solid fraction phi, large-sphere fraction
 comes from YADE's getStressProfile (Love-Weber contact stress plus the kinetic stress about the sampled u(z)) plus
 the contacts it does not know: with our smooth walls, and those of the offload (--offload). Shear rate and gradients are finite
 differences over the layers (central inside, one-sided at the edges, as in the paper), per sample, so that their
-standard deviations come out too. Python is fine here: a sample costs ~1 us per sphere, every ~3000 steps.
+standard deviations come out too. Python is fine here: a sample costs ~1-2 us per sphere (the layer geometry's part
+O(spheres), slab_pieces), every ~3000 steps.
 
 A wall need not fall on a layer edge (a lid rides up and down): the layer it cuts holds spheres only below it.
 Its mean u belongs to its solid's centroid, not to its nominal centre, so every finite difference is taken over
@@ -34,30 +35,51 @@ def _gradient(f, z):
     return out
 
 
-def slab_integrals(z, r, edges):
-    """Volume [m^3] and first moment in z [m^4] of each sphere (centres z, radii r) inside each slab between
-    consecutive edges, both (n_spheres, n_slabs): exact integrals of the sphere's cross-section pi (r^2 - x^2)."""
-    lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
-    hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
-    r2 = r[:, None] ** 2
-    vol = np.pi * ((r2 * hi - hi ** 3 / 3) - (r2 * lo - lo ** 3 / 3))
-    moment = z[:, None] * vol + np.pi * ((r2 * hi ** 2 / 2 - hi ** 4 / 4) - (r2 * lo ** 2 / 2 - lo ** 4 / 4))
-    return vol, moment
+def slab_pieces(z, r, edges):
+    """The parts of the spheres (centres z, radii r) inside the slabs between consecutive edges, one entry per sphere
+    and slab its extent [z - r, z + r] reaches: (sphere index, slab index, volume [m^3], first moment in z [m^4]),
+    exact integrals of the sphere's cross-section pi (r^2 - x^2). A sphere reaches two or three of the flows' layers
+    (2.5 d_l thick), so this costs a few entries per sphere where a table of every sphere by every slab costs one per
+    layer: 29 layers and 2.8 s a sample at 2.7e5 spheres, half a GPU run's wall time after settling."""
+    n_slabs = len(edges) - 1
+    first = np.clip(np.searchsorted(edges, z - r, side="right") - 1, 0, n_slabs - 1)
+    last = np.clip(np.searchsorted(edges, z + r, side="left") - 1, first, n_slabs - 1)
+    parts = []
+    for k in range(int((last - first).max()) + 1 if len(z) else 0):
+        sphere = np.nonzero(first + k <= last)[0]
+        slab = first[sphere] + k
+        zs, rs = z[sphere], r[sphere]
+        lo = np.clip(edges[slab] - zs, -rs, rs)  # the slab's bounds relative to the centre, within the sphere
+        hi = np.clip(edges[slab + 1] - zs, -rs, rs)
+        r2 = rs ** 2
+        vol = np.pi * ((r2 * hi - hi ** 3 / 3) - (r2 * lo - lo ** 3 / 3))
+        moment = zs * vol + np.pi * ((r2 * hi ** 2 / 2 - hi ** 4 / 4) - (r2 * lo ** 2 / 2 - lo ** 4 / 4))
+        parts.append((sphere, slab, vol, moment))
+    return tuple(np.concatenate([q[c] for q in parts]) if parts else np.zeros(0, int if c < 2 else float) for c in range(4))
+
+
+def slab_sum(pieces, n_slabs, weight=None):
+    """Per slab, the sum over the spheres' pieces in it of volume x weight[sphere] (weight: one value per sphere;
+    None: the volume alone, the slab's solid volume [m^3])."""
+    sphere, slab, vol, _ = pieces
+    return np.bincount(slab, vol if weight is None else vol * weight[sphere], minlength=n_slabs)
 
 
 def layer_geometry(z, r, edges):
-    """Per slab: the spheres' volume inside it [m^3], its solid centroid [m] (NaN if empty) and the height its
-    spheres occupy [m]: from the lowest sphere bottom to the highest sphere top, clipped to the slab (0 if empty)."""
-    vol, moment = slab_integrals(z, r, edges)
-    solid = vol.sum(axis=0)
+    """The pieces of slab_pieces and, per slab: the solid centroid [m] (NaN if empty) and the height the spheres
+    occupy [m], from the lowest sphere bottom to the highest sphere top, clipped to the slab (0 if empty)."""
+    n_slabs = len(edges) - 1
+    pieces = slab_pieces(z, r, edges)
+    sphere, slab, vol, moment = pieces
+    solid = slab_sum(pieces, n_slabs)
     with np.errstate(invalid="ignore", divide="ignore"):
-        centroid = moment.sum(axis=0) / solid
-    inside = vol > 0
-    lo, hi = edges[:-1], edges[1:]
-    top = np.where(inside, (z + r)[:, None], -np.inf).max(axis=0, initial=-np.inf)
-    bottom = np.where(inside, (z - r)[:, None], np.inf).min(axis=0, initial=np.inf)
-    occupied = np.where(inside.any(axis=0), np.minimum(top, hi) - np.maximum(bottom, lo), 0.0)
-    return vol, centroid, occupied
+        centroid = np.bincount(slab, moment, minlength=n_slabs) / solid
+    inside = vol > 0  # a sphere that only touches a slab's edge is not in it
+    top, bottom = np.full(n_slabs, -np.inf), np.full(n_slabs, np.inf)
+    np.maximum.at(top, slab[inside], (z + r)[sphere[inside]])
+    np.minimum.at(bottom, slab[inside], (z - r)[sphere[inside]])
+    occupied = np.where(np.isfinite(top), np.minimum(top, edges[1:]) - np.maximum(bottom, edges[:-1]), 0.0)
+    return pieces, centroid, occupied
 
 
 def layer_gradients(u, p, zc):
@@ -105,14 +127,14 @@ class ProfileSampler:
         z = pos[:, 2]
         dz = self.edges[1] - self.edges[0]
         area = O.cell.hSize[0, 0] * O.cell.hSize[1, 1]
-        vol, zc, occupied = layer_geometry(z, r, self.edges)
-        solid = vol.sum(axis=0)
+        pieces, zc, occupied = layer_geometry(z, r, self.edges)
+        nz = len(self.edges) - 1
+        solid = slab_sum(pieces, nz)
         with np.errstate(invalid="ignore", divide="ignore"):
-            mean_v = (vol.T @ v) / solid[:, None]
+            mean_v = np.stack([slab_sum(pieces, nz, v[:, c]) for c in range(3)], axis=1) / solid[:, None]
             u = mean_v[:, 0]
-            cl = vol[self.large].sum(axis=0) / solid
+            cl = slab_sum(pieces, nz, self.large.astype(float)) / solid
         phi = solid / (area * dz)
-        nz = len(self.centres)
         mv = np.nan_to_num(mean_v)
         stress = _utils.getStressProfile(area * dz, nz, dz, self.edges[0], list(mv[:, 0]), list(mv[:, 1]), list(mv[:, 2]))[0]
         szz = np.array([s[2, 2] for s in stress])

@@ -5,7 +5,7 @@ import unittest
 import numpy as np
 
 from segforce import stats
-from segforce.sampler import FIELDS, SERIES_FIELDS, ProfileSampler, layer_geometry, layer_gradients, slab_integrals
+from segforce.sampler import FIELDS, SERIES_FIELDS, ProfileSampler, layer_geometry, layer_gradients, slab_pieces, slab_sum
 
 D = 0.004  # d_l [m]
 
@@ -21,19 +21,47 @@ class Geometry(unittest.TestCase):
     def test_volumes_and_moments_add_up_to_each_sphere(self):
         z, r = bed(n=500)
         edges = 2.5 * D * np.arange(8)  # 0 .. 17.5 d_l covers every sphere
-        vol, moment = slab_integrals(z, r, edges)
-        np.testing.assert_allclose(vol.sum(axis=1), 4 / 3 * np.pi * r ** 3, rtol=1e-12)
-        np.testing.assert_allclose(moment.sum(axis=1), z * 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+        sphere, slab, vol, moment = slab_pieces(z, r, edges)
+        np.testing.assert_allclose(np.bincount(sphere, vol, 500), 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+        np.testing.assert_allclose(np.bincount(sphere, moment, 500), z * 4 / 3 * np.pi * r ** 3, rtol=1e-12)
+
+    def test_pieces_are_the_table_of_every_sphere_by_every_slab(self):
+        # the table itself (the sampler's earlier form) as the oracle, on uneven slabs thinner than a sphere, with
+        # spheres wholly or partly below and above the grid: the few pieces must hold all of its nonzero entries
+        rng = np.random.default_rng(5)
+        n = 3000
+        r = D / 2 * rng.uniform(0.5, 1.1, n)
+        z = rng.uniform(-2 * D, 12 * D, n)
+        edges = np.sort(rng.uniform(0, 10 * D, 31))
+        lo = np.clip(edges[None, :-1] - z[:, None], -r[:, None], r[:, None])
+        hi = np.clip(edges[None, 1:] - z[:, None], -r[:, None], r[:, None])
+        r2 = r[:, None] ** 2
+        table = np.pi * ((r2 * hi - hi ** 3 / 3) - (r2 * lo - lo ** 3 / 3))
+        moments = z[:, None] * table + np.pi * ((r2 * hi ** 2 / 2 - hi ** 4 / 4) - (r2 * lo ** 2 / 2 - lo ** 4 / 4))
+        sphere, slab, vol, moment = slab_pieces(z, r, edges)
+        self.assertEqual(len(set(zip(sphere, slab))), len(sphere))  # no piece twice
+        got, got_m = np.zeros_like(table), np.zeros_like(table)
+        got[sphere, slab], got_m[sphere, slab] = vol, moment
+        np.testing.assert_allclose(got, table, rtol=1e-12, atol=1e-12 * table.max())
+        np.testing.assert_allclose(got_m, moments, rtol=1e-12, atol=1e-12 * np.abs(moments).max())
+        self.assertGreater((table > 0).sum(), 2 * n)  # the slabs are thin: most spheres span several
+        w = rng.normal(size=n)
+        np.testing.assert_allclose(slab_sum((sphere, slab, vol, moment), 30, w), table.T @ w, rtol=1e-9, atol=1e-9 * np.abs(table.T @ w).max())
+        _, _, occ = layer_geometry(z, r, edges)
+        inside = table > 0
+        top = np.where(inside, (z + r)[:, None], -np.inf).max(axis=0)
+        bottom = np.where(inside, (z - r)[:, None], np.inf).min(axis=0)
+        np.testing.assert_allclose(occ, np.where(inside.any(axis=0), np.minimum(top, edges[1:]) - np.maximum(bottom, edges[:-1]), 0.0))
 
     def test_a_half_sphere_has_its_centroid_three_eighths_of_the_radius_off_the_cut(self):
-        vol, zc, occ = layer_geometry(np.array([0.0]), np.array([1.0]), np.array([-1.0, 0.0, 1.0]))
+        _, zc, occ = layer_geometry(np.array([0.0]), np.array([1.0]), np.array([-1.0, 0.0, 1.0]))
         np.testing.assert_allclose(zc, [-3 / 8, 3 / 8], rtol=1e-12)
         np.testing.assert_allclose(occ, [1.0, 1.0])
 
     def test_a_wall_cut_layer_is_occupied_only_below_the_wall_and_an_empty_one_not_at_all(self):
         z, r = bed()
         edges = 2.5 * D * np.arange(9)  # 0 .. 20 d_l over a 16 d_l gap: layer 6 is cut, layer 7 is empty
-        vol, zc, occ = layer_geometry(z, r, edges)
+        _, zc, occ = layer_geometry(z, r, edges)
         np.testing.assert_allclose(occ[1:6], 2.5 * D, rtol=1e-9)
         self.assertAlmostEqual(occ[0] / D, 2.5, delta=0.01)  # the lowest sphere need not touch the floor
         self.assertAlmostEqual(occ[6] / D, 1.0, delta=0.01)
@@ -48,8 +76,8 @@ class Geometry(unittest.TestCase):
         edges = 2.5 * D * np.arange(8)
         lam = gap / 3
         u = np.expm1(z / lam)  # du/dz = exp(z/lam)/lam, d2u/dz2 = exp(z/lam)/lam^2
-        vol, zc, occ = layer_geometry(z, r, edges)
-        mean_u = (vol.T @ u) / vol.sum(axis=0)
+        pieces, zc, occ = layer_geometry(z, r, edges)
+        mean_u = slab_sum(pieces, 7, u) / slab_sum(pieces, 7)
         p = np.linspace(900.0, 400.0, 7)  # any finite profile: dpdz is checked for shape only
         g = layer_gradients(mean_u, p, zc)
         centre = 13.75 * D  # the layer below the cut one

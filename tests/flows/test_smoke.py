@@ -77,6 +77,8 @@ class Smoke(unittest.TestCase):
         self.assertEqual(self.rc, 0, self.log[-4000:])
         self.assertIn("layers", self.s, self.s.get("error"))
         self.assertGreater(self.s["checks"]["health_checks_passed"], 5)  # no escape, no NaN, no runaway speed
+        # the timings' machine: this process's cores and the run's thread count (-n runs one thread: no -j given)
+        self.assertEqual((self.s["machine"]["cores"], self.s["machine"]["threads"]), (os.cpu_count(), 1))
         for f in ("forces.png", "forces.pdf", "profiles.csv", "CHECKPOINT"):
             self.assertTrue(os.path.getsize(os.path.join(self.tmp.name, f)) > 0, f)
 

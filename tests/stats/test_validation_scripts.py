@@ -171,6 +171,9 @@ class Scaling(unittest.TestCase):
                 self.assertGreater(float(x["particle_steps_per_s"]), 0)
                 self.assertGreater(float(x["wall_per_simulated_s"]), 0)
             self.assertGreater(float(r[1]["wall_per_simulated_s"]), float(r[0]["wall_per_simulated_s"]))  # more spheres cost more
+            with open("/proc/cpuinfo") as fh:  # each timing names its processor (the runs' summary.json machine)
+                cpu = next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
+            self.assertEqual([x["machine"] for x in r], [cpu, cpu])
             self.assertIn("cpu-j1", log)
             self.assertGreater(os.path.getsize(os.path.join(d, "scaling.png")), 1000)
             # --plan names the runs as the driver keeps them (what a GPU machine runs by plan is reused here) and
