@@ -6,7 +6,11 @@ height kept >= 3 and 8 d_l and its length then set to hit N (Params.estimate_par
 (--duration simulated seconds after the bed has settled); the settling is left out of both measures (summary.json's
 particle_steps_per_s and wall_time_s - settling_wall_time_s). A straight line through log(wall per simulated
 second) against log(N) gives the exponent (1 if the cost per sphere does not change with size), with its standard
-error from the scatter about the line.
+error from the scatter about the line. The CSV also gives the step's own rate, stepping_particle_steps_per_s: the wall
+after settling less the driver's sampling, health checks and checkpoints (summary.json's cost): a short run samples
+every --duration/8 s, 3-4x as often per simulated second as a flow's preset, so on a GPU, where a step is cheap, the
+sampling is a large part of the first measure; and each row's processor (summary.json's machine; blank for a run
+made before summaries recorded it).
 
     PYTHONPATH=python:build/python python3 validation/scaling.py [--flow linear-gravity] [--spheres 1e3,3e3,1e4,3e4,1e5,2.7e5]
         [--threads 1,2] [--cpu-path yade|offload] [--gpu] [--duration 0.02] [--jobs 1] [--out results/scaling]
@@ -104,18 +108,21 @@ def main(argv=None):
     os.makedirs(a.out, exist_ok=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
         done = list(pool.map(lambda r: ensure_run(a.build, r["out"], a.flow, r["args"], ["-j", str(r["threads"])], a.jobs), runs))
-    lines = ["target_spheres,spheres,L,W,H,device,threads,jobs,steps,particle_steps_per_s,wall_per_simulated_s,settling_wall_s,machine,status"]
-    series = {}
+    lines = ["target_spheres,spheres,L,W,H,device,threads,jobs,steps,particle_steps_per_s,wall_per_simulated_s,settling_wall_s,stepping_particle_steps_per_s,machine,status"]
+    series, machines = {}, set()
     for r, (s, status) in zip(runs, done):
         if not s:
-            lines.append("%d,,%g,%g,%g,%s,%d,%d,,,,,,\"%s\"" % (r["n"], *r["box"], r["device"], r["threads"], a.jobs, status))
+            lines.append("%d,,%g,%g,%g,%s,%d,%d,,,,,,,\"%s\"" % (r["n"], *r["box"], r["device"], r["threads"], a.jobs, status))
             continue
         run_wall = s["wall_time_s"] - s["settling_wall_time_s"]
         per_sim = run_wall / s["params"]["avg_end"]
-        lines.append("%d,%d,%g,%g,%g,%s,%d,%d,%d,%.6g,%.6g,%.4g,\"%s\",%s" % (r["n"], s["particles"], *r["box"], r["device"], r["threads"], a.jobs,
-                                                                   s["steps"], s["particle_steps_per_s"], per_sim, s["settling_wall_time_s"],
-                                                                   machine_of(s, r["device"]), status))
-        series.setdefault((r["device"], r["threads"]), []).append((s["particles"], s["particle_steps_per_s"], per_sim))
+        # the step's own rate: the wall after settling less the driver's sampling, checks and checkpoints (summary's cost)
+        stepping = s["particles"] * s["steps"] / s["cost"]["stepping_s"] if (s.get("cost") or {}).get("stepping_s") else float("nan")
+        lines.append("%d,%d,%g,%g,%g,%s,%d,%d,%d,%.6g,%.6g,%.4g,%.6g,\"%s\",%s" % (r["n"], s["particles"], *r["box"], r["device"], r["threads"], a.jobs,
+                                                                        s["steps"], s["particle_steps_per_s"], per_sim, s["settling_wall_time_s"],
+                                                                        stepping, machine_of(s, r["device"]), status))
+        series.setdefault((r["device"], r["threads"]), []).append((s["particles"], s["particle_steps_per_s"], per_sim, stepping))
+        machines.add(machine_of(s, r["device"]))
     with open(os.path.join(a.out, "scaling.csv"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     import figure
@@ -124,11 +131,13 @@ def main(argv=None):
     print("\n%-12s %6s %12s" % ("series", "points", "exponent"))
     for (dev, j), pts in sorted(series.items()):
         pts.sort()
-        n, rate, per_sim = zip(*pts)
+        n, rate, per_sim, stepping = zip(*pts)
         b, sb, a0 = fit_exponent(n, per_sim)
         label = "%s, %d thread%s: wall ~ N^%.2f" % (dev, j, "" if j == 1 else "s", b) + ("" if math.isnan(sb) else " +- %.2f" % sb)
         print("%-12s %6d %8.3f +- %.3f" % ("%s-j%d" % (dev, j), len(n), b, sb))
         ax1.loglog(n, rate, "o-", label="%s, %d thread%s" % (dev, j, "" if j == 1 else "s"))
+        ax1.loglog(n, stepping, ":", color=ax1.lines[-1].get_color(),  # one legend entry for the dotted lines
+                   label="dotted: the stepping alone (no sampling, checks, checkpoints)" if len(ax1.lines) == 1 else None)
         ax2.loglog(n, per_sim, "o", label=label)
         if len(n) >= 2:
             x = np.geomspace(min(n), max(n), 20)
@@ -139,7 +148,8 @@ def main(argv=None):
     ax2.set_ylabel("wall seconds per simulated second")
     for ax in (ax1, ax2):
         ax.legend(fontsize=7)
-    fig.suptitle("flow %s, dt = t_c/50, settling left out; cpu = %s" % (a.flow, "the offload's step on the CPU cores" if cpu_flag else "YADE's engines"), fontsize=9)
+    fig.suptitle("flow %s, dt = t_c/50, settling left out; cpu = %s\n%s" % (a.flow, "the offload's step on the CPU cores" if cpu_flag else "YADE's engines",
+                                                                            "; ".join(sorted(machines - {""})) or "machines: see the runs"), fontsize=8)
     figure.save(fig, os.path.join(a.out, "scaling"))
     print("wrote %s/scaling.csv, .png, .pdf" % a.out)
 

@@ -174,6 +174,8 @@ class Scaling(unittest.TestCase):
             with open("/proc/cpuinfo") as fh:  # each timing names its processor (the runs' summary.json machine)
                 cpu = next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
             self.assertEqual([x["machine"] for x in r], [cpu, cpu])
+            for x in r:  # the step alone is faster than the run with its sampling and checks
+                self.assertGreater(float(x["stepping_particle_steps_per_s"]), float(x["particle_steps_per_s"]))
             self.assertIn("cpu-j1", log)
             self.assertGreater(os.path.getsize(os.path.join(d, "scaling.png")), 1000)
             # --plan names the runs as the driver keeps them (what a GPU machine runs by plan is reused here) and
