@@ -359,6 +359,10 @@ def make_params(flow, argv):
     preset = PRESETS[known.size]
     ns = _parser(flow, preset).parse_args(argv)
     resume = ns.resume
+    others = [a for a in argv if a not in ("--resume", resume) and not a.startswith("--resume=")]
+    if resume and others:  # else they would be parsed and then ignored: the run goes on with its checkpointed parameters
+        raise ParameterError("--resume continues the run in %s with the parameters it was started with (its checkpoint's); it takes no "
+                             "other options (given: %s): drop them, or start a new run with --out" % (resume, " ".join(others)))
     values = {k: v for k, v in vars(ns).items() if k != "resume"}
     spec = FLOWS[flow]
     changes = []
