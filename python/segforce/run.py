@@ -173,6 +173,9 @@ class Run:
         test_hook("settling")
         self.bed = scene.build(p, log=self.log)
         self.settle_wall = time.time() - self.t_start
+        off = offload.engine()
+        if off is not None:  # its phases' timings (summary's cost) are then the run's after settling, as stepping_s is
+            off.resetTimings()
         self.series = self._new_series()
         self.phase = "running"
         with self.timed("restart_points"):
@@ -388,7 +391,7 @@ class Run:
         """Where the wall time went [s]: settling, the driver's own work (sampling, health checks, the steady-state
         record, restart points, checkpoints), and the stepping itself; with the offload, its phases (kernels: the
         neighbour check, list rebuilds, contacts, integration and the fields, the copies; host: gathering the state
-        from YADE and writing it back), over this session's steps, settling included)."""
+        from YADE and writing it back), over this session's steps after settling (a resumed run: this leg's))."""
         wall = self.wall_used + self.wall_now()
         out = {"wall_s": wall, "settling_s": self.settle_wall, **{k + "_s": v for k, v in self.costs.items()}}
         out["stepping_s"] = wall - self.settle_wall - sum(self.costs.values())

@@ -79,6 +79,9 @@ class Smoke(unittest.TestCase):
         self.assertGreater(self.s["checks"]["health_checks_passed"], 5)  # no escape, no NaN, no runaway speed
         # the timings' machine: this process's cores and the run's thread count (-n runs one thread: no -j given)
         self.assertEqual((self.s["machine"]["cores"], self.s["machine"]["threads"]), (os.cpu_count(), 1))
+        off = self.s["cost"].get("offload_this_session")
+        if off:  # the offload's phase timings cover the run after settling, as the summary's steps and rates do
+            self.assertEqual(off["steps"], self.s["steps"])
         for f in ("forces.png", "forces.pdf", "profiles.csv", "CHECKPOINT"):
             self.assertTrue(os.path.getsize(os.path.join(self.tmp.name, f)) > 0, f)
 
