@@ -340,7 +340,8 @@ def _parser(flow, preset):
     p.add_argument("--offload-mode", "--gpu-mode", dest="offload_mode", default=base.offload_mode, choices=("resident", "contacts"),
                    help="resident: the offload takes the whole step (default); contacts: contacts only, YADE's engines integrate")
     add("out", "output directory (default: results/<flow>-<size>-<stamp>)", type=str)
-    p.add_argument("--resume", metavar="DIR", default=None, help="continue the run checkpointed in DIR")
+    p.add_argument("--resume", metavar="DIR", default=None, help="continue the run checkpointed in DIR, with its parameters; beside it only --offload cpu|cuda (--gpu), "
+                   "to move an offload run between the CPU cores and the GPU (the same bits)")
     add("checkpoint_every", "wall-clock seconds between checkpoints", type=float)
     add("progress_every", "wall-clock seconds between progress lines", type=float)
     add("restart_every", "simulated seconds between restart points: runs are bit-identical when resumed from a checkpoint taken "
@@ -360,9 +361,11 @@ def make_params(flow, argv):
     ns = _parser(flow, preset).parse_args(argv)
     resume = ns.resume
     others = [a for a in argv if a not in ("--resume", resume) and not a.startswith("--resume=")]
-    if resume and others:  # else they would be parsed and then ignored: the run goes on with its checkpointed parameters
-        raise ParameterError("--resume continues the run in %s with the parameters it was started with (its checkpoint's); it takes no "
-                             "other options (given: %s): drop them, or start a new run with --out" % (resume, " ".join(others)))
+    path = [a for a in others if a in ("--gpu", "--offload", "cpu", "cuda") or a.startswith("--offload=")]
+    if resume and len(path) < len(others):  # else they would be parsed and then ignored: the run goes on with its checkpointed parameters
+        raise ParameterError("--resume continues the run in %s with the parameters it was started with (its checkpoint's); beside it "
+                             "only the path may be given (--offload cpu|cuda, --gpu: the two give the same bits), no other option "
+                             "(given: %s): drop them, or start a new run with --out" % (resume, " ".join(others)))
     values = {k: v for k, v in vars(ns).items() if k != "resume"}
     spec = FLOWS[flow]
     changes = []

@@ -330,7 +330,7 @@ def summary(p, bed, fields, forces, run_info, lid_heights, lid_pressure_over_P0=
         "H": bed.H, "H_over_d_l": bed.H / p.d_l, "cos_theta": cos_theta, "samples": fields["samples"], "engines": run_info["engines"],
         "lid": lid_summary(lid_heights, lid_pressure_over_P0), "checks": {"health_checks_passed": run_info["health_checks_passed"]},
         "interior": interior_means(rows, series), "state": state_summary(p, bed, rows), "steady": run_info.get("steady"),
-        "cost": run_info.get("cost"), "machine": run_info.get("machine"),
+        "cost": run_info.get("cost"), "machine": run_info.get("machine"), "path_moves": run_info.get("path_moves") or [],
         "layers": [{c: rows[c][i] for c in COLUMNS} for i in range(len(rows["z"]))],
         "unreliable_layers": [{"layer": i, "z": rows["z"][i], "reasons": r} for i, r in enumerate(rows["reasons"]) if r],
     }

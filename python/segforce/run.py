@@ -148,6 +148,7 @@ class Run:
         self.stop_signal = None
         self.stop_signal_count = 0
         self.wall_used = 0.0  # wall seconds of simulation in earlier sessions of this run (resumes)
+        self.path_moves = []  # the run's moves between the offload's paths on --resume: [{t, from, to}]
         self.lid = []         # lid height at each sample (lid flows)
         self.k_next = 0       # index of the next sample on the grid avg_start + k sample
         self.escape_checks = 0
@@ -210,11 +211,24 @@ class Run:
         return {"u_mean": float(m @ u / m.sum()), "u_rms": float(np.sqrt(m @ u ** 2 / m.sum())), "lid_height": self.lid_height()}
 
     @classmethod
-    def resume(cls, out, log):
+    def resume(cls, out, log, path=None):
+        """The run checkpointed in out, continued; path ('cpu' or 'cuda', an offload run's only): move it to that
+        offload path, whose steps give the other's bits (CudaVsCpu tests; src/offload/NOTES.md v10-v11), e.g. a bed
+        settled on the CPU cores and then run on a GPU. The moves are kept (summary.json's path_moves): wall times
+        and rates of a moved run span both machines."""
         d, meta = CheckpointStore(out).current()  # verified, or CheckpointError with the reason
-        p = flows.Params.from_dict(dict(meta["params"], stop_at=float("nan")))  # a stop is one-shot: the resumed run goes to the end
+        was = meta["params"].get("offload")
+        moved = path is not None and path != was
+        # a stop is one-shot: the resumed run goes to the end
+        p = flows.Params.from_dict(dict(meta["params"], stop_at=float("nan"), **({"offload": path} if moved else {})))
         run = cls(p, out, log)
+        run.path_moves = list(meta.get("path_moves", []))
         O.load(os.path.join(d, "scene.bin.gz"))
+        if moved:
+            offload.engine().device = path  # its system is made at the next step, from the loaded pair histories
+            run.path_moves.append({"t": O.time, "from": was, "to": path})
+            log("moving the run from the offload on %s to the offload on %s at t = %.4f s (the same bits either way)"
+                % (_PATH_NAMES[was], _PATH_NAMES[path], O.time))
         O.saveTmp(RESTART_MARK)  # the restart point the run continues from, should it be interrupted at once
         run.bed = scene.Bed.from_dict(meta["bed"])
         st = np.load(os.path.join(d, "state.npz"))
@@ -255,7 +269,7 @@ class Run:
         meta = {"params": self.p.as_dict(), "bed": self.bed.as_dict(), "time": O.time, "steps": steps_done(self.p), "k_next": self.k_next,
                 "costs": self.costs,
                 "wall_used": self.wall_used + self.wall_now(), "settle_wall": self.settle_wall, "why": why, "on_restart_grid": on_grid,
-                "segforce": segforce.__version__, "diagnostics": self.diag.state()}
+                "segforce": segforce.__version__, "diagnostics": self.diag.state(), "path_moves": self.path_moves}
         try:
             sampler = self.sampler.state() if self.sampler is not None else {}
             where = self.store.write(lambda path: O.tmpToFile(RESTART_MARK, path), dict(lid=np.array(self.lid), **sampler, **self.series.state()),
@@ -423,7 +437,8 @@ class Run:
                     "engines": [e.__class__.__name__ for e in O.engines], "health_checks_passed": self.escape_checks,
                     "diagnostics": self.diag.summary(p.d_s), "steady": steady_state, "cost": self.cost_split(),
                     # the last leg's machine (a resumed run's earlier legs may have run elsewhere: legs.jsonl)
-                    "machine": results.machine(O.numThreads, offload.available()[1] if p.offload == "cuda" else None)}
+                    "machine": results.machine(O.numThreads, offload.available()[1] if p.offload == "cuda" else None),
+                    "path_moves": self.path_moves}
         summary, rows = results.summary(p, self.bed, sampler.result(), forces, run_info, self.lid, lid_pressure, series=series)
         why = results.write_run(self.out, summary, rows)
         if why:
@@ -438,6 +453,9 @@ class Run:
             self.log("unreliable layers (summary.json's unreliable_layers says why): %s" % ", ".join(str(u["layer"]) for u in summary["unreliable_layers"]))
         self.log("results in %s (summary.json, profiles.csv%s)" % (self.out, "" if why else ", forces.png"))
         return summary
+
+
+_PATH_NAMES = {"cpu": "the CPU cores", "cuda": "the GPU"}
 
 
 def steps_done(p):
@@ -500,6 +518,9 @@ def main(flow, argv=None):
         if resume:
             meta_p = CheckpointStore(out).current()[1]["params"]  # refuse a missing or damaged checkpoint before YADE loads anything
             n = flows.Params.from_dict(meta_p).estimate_particles()
+            if p.offload and p.offload != meta_p.get("offload") and not meta_p.get("offload"):
+                raise ParameterError("--offload %s: the run in %s steps with YADE's engines, whose steps differ from the offload's in "
+                                     "rounding; it cannot move to the offload mid-run (start a new run with --offload %s)" % (p.offload, out, p.offload))
         else:
             n = p.estimate_particles()
         check_writable(out, CHECKPOINT_BYTES_PER_SPHERE * n + RESULTS_BYTES)
@@ -509,7 +530,7 @@ def main(flow, argv=None):
         sys.exit(EXIT_BAD_PARAMS)
     log = Log(os.path.join(out, "log.txt"))
     if resume:
-        run = Run.resume(out, log)
+        run = Run.resume(out, log, path=p.offload or None)
     else:
         cost = n * p.duration / p.time_step / expected_rate(p, n, O.numThreads)
         where = "on the GPU" if p.offload == "cuda" else "on %d thread(s)" % O.numThreads

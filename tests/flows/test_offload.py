@@ -37,9 +37,28 @@ class Offload(unittest.TestCase):
         part = os.path.join(self.tmp.name, "part")
         rc, log = run(*TINY, "--offload", "cpu", "--out", part, "--stop-at", "0.025")
         self.assertEqual(rc, 0, log[-3000:])
-        rc, log = run("--resume", part)
+        # beside --resume only the path may be named (to move the run between CPU and GPU); no other option
+        rc, log = run("--resume", part, "--k", "300")
+        self.assertEqual(rc, 2, log[-3000:])
+        self.assertIn("only the path may be given", log)
+        if not (os.path.exists("/dev/nvidia0") or shutil.which("nvidia-smi")):
+            rc, log = run("--resume", part, "--gpu")  # the move to the GPU is refused where there is none, the checkpoint kept
+            self.assertEqual(rc, 2, log[-3000:])
+            self.assertIn("--gpu refused:", log)
+        rc, log = run("--resume", part, "--offload", "cpu")  # its own path: no move
         self.assertEqual(rc, 0, log[-3000:])
+        self.assertNotIn("moving the run", log)
         same_numbers(self, self.ref, summary(part))
+        self.assertEqual(summary(part)["path_moves"], [])
+
+    def test_a_run_on_yades_engines_cannot_move_to_the_offload(self):
+        part = os.path.join(self.tmp.name, "yade-part")
+        rc, log = run(*TINY, "--out", part, "--stop-at", "0.005")
+        self.assertEqual(rc, 0, log[-3000:])
+        rc, log = run("--resume", part, "--offload", "cpu")
+        self.assertEqual(rc, 2, log[-3000:])
+        self.assertIn("cannot move to the offload mid-run", log)
+        self.assertNotIn("resumed", log)  # refused before YADE loaded the scene
 
     def test_the_machine_speed_does_not_change_a_resident_run(self):
         # progress every 0.02 s of wall time cuts the run into chunks sized by the measured speed, between the
