@@ -118,9 +118,13 @@ class Refused(unittest.TestCase):
         self.refused("exponential", ["--gap-window", "0.5", "--gap-max", "0.6"], "at most half of gap_max")
         self.refused("linear-gravity", ["--steady-window", "0"], "steady_window must be > 0")
         # a resumed run goes on with its checkpoint's parameters: an option beside --resume would be silently ignored
-        self.refused("linear-gravity", ["--resume", "/tmp/run", "--offload", "cuda"], r"takes no other options \(given: --offload cuda\)")
-        self.refused("linear-gravity", ["--size", "paper", "--resume=/tmp/run"], r"given: --size paper")
+        self.refused("linear-gravity", ["--resume", "/tmp/run", "--k", "300"], r"only the path may be given.*\(given: --k 300\)")
+        self.refused("linear-gravity", ["--size", "paper", "--resume=/tmp/run", "--gpu"], r"given: --size paper --gpu")
         self.assertEqual(make_params("linear-gravity", ["--resume", "/tmp/run"])[1], "/tmp/run")
+        # but the path, to move the run between the CPU cores and the GPU
+        for path in (["--gpu"], ["--offload", "cuda"], ["--offload=cpu"]):
+            p, resume = make_params("linear-gravity", ["--resume", "/tmp/run"] + path)
+            self.assertEqual((p.offload, resume), ("cpu" if path == ["--offload=cpu"] else "cuda", "/tmp/run"))
 
     def test_unknown_option_exits_before_simulating(self):
         r = subprocess.run([LAUNCHER, "-n", "-x", os.path.join(SCRIPTS, "linear-gravity.py"), "--Rr", "2"], capture_output=True, text=True, timeout=120)
