@@ -148,7 +148,8 @@ class Run:
         self.stop_signal = None
         self.stop_signal_count = 0
         self.wall_used = 0.0  # wall seconds of simulation in earlier sessions of this run (resumes)
-        self.path_moves = []  # the run's moves between the offload's paths on --resume: [{t, from, to}]
+        self.path_moves = []  # the run's moves between the offload's paths on --resume: [{t, from, to, wall_s, machine}]
+        self._machine = None
         self.lid = []         # lid height at each sample (lid flows)
         self.k_next = 0       # index of the next sample on the grid avg_start + k sample
         self.escape_checks = 0
@@ -215,7 +216,7 @@ class Run:
         """The run checkpointed in out, continued; path ('cpu' or 'cuda', an offload run's only): move it to that
         offload path, whose steps give the other's bits (CudaVsCpu tests; src/offload/NOTES.md v10-v11), e.g. a bed
         settled on the CPU cores and then run on a GPU. The moves are kept (summary.json's path_moves): wall times
-        and rates of a moved run span both machines."""
+        and rates of a moved run span both machines; each move says how much came before it, and where."""
         d, meta = CheckpointStore(out).current()  # verified, or CheckpointError with the reason
         was = meta["params"].get("offload")
         moved = path is not None and path != was
@@ -226,7 +227,8 @@ class Run:
         O.load(os.path.join(d, "scene.bin.gz"))
         if moved:
             offload.engine().device = path  # its system is made at the next step, from the loaded pair histories
-            run.path_moves.append({"t": O.time, "from": was, "to": path})
+            # with the wall time and the machine of the run so far: the summary's rates span both
+            run.path_moves.append({"t": O.time, "from": was, "to": path, "wall_s": meta["wall_used"], "machine": meta.get("machine")})
             log("moving the run from the offload on %s to the offload on %s at t = %.4f s (the same bits either way)"
                 % (_PATH_NAMES[was], _PATH_NAMES[path], O.time))
         O.saveTmp(RESTART_MARK)  # the restart point the run continues from, should it be interrupted at once
@@ -269,7 +271,7 @@ class Run:
         meta = {"params": self.p.as_dict(), "bed": self.bed.as_dict(), "time": O.time, "steps": steps_done(self.p), "k_next": self.k_next,
                 "costs": self.costs,
                 "wall_used": self.wall_used + self.wall_now(), "settle_wall": self.settle_wall, "why": why, "on_restart_grid": on_grid,
-                "segforce": segforce.__version__, "diagnostics": self.diag.state(), "path_moves": self.path_moves}
+                "segforce": segforce.__version__, "diagnostics": self.diag.state(), "path_moves": self.path_moves, "machine": self.machine()}
         try:
             sampler = self.sampler.state() if self.sampler is not None else {}
             where = self.store.write(lambda path: O.tmpToFile(RESTART_MARK, path), dict(lid=np.array(self.lid), **sampler, **self.series.state()),
@@ -418,6 +420,12 @@ class Run:
                                            "steps": t["steps"], "rebuilds": t["rebuilds"], "backend": off.backend}
         return out
 
+    def machine(self):
+        """This leg's machine (segforce.results.machine), found once."""
+        if self._machine is None:
+            self._machine = results.machine(O.numThreads, offload.available()[1] if self.p.offload == "cuda" else None)
+        return self._machine
+
     # ---- results ----
     def finish(self):
         p = self.p
@@ -437,8 +445,7 @@ class Run:
                     "engines": [e.__class__.__name__ for e in O.engines], "health_checks_passed": self.escape_checks,
                     "diagnostics": self.diag.summary(p.d_s), "steady": steady_state, "cost": self.cost_split(),
                     # the last leg's machine (a resumed run's earlier legs may have run elsewhere: legs.jsonl)
-                    "machine": results.machine(O.numThreads, offload.available()[1] if p.offload == "cuda" else None),
-                    "path_moves": self.path_moves}
+                    "machine": self.machine(), "path_moves": self.path_moves}
         summary, rows = results.summary(p, self.bed, sampler.result(), forces, run_info, self.lid, lid_pressure, series=series)
         why = results.write_run(self.out, summary, rows)
         if why:
@@ -492,6 +499,9 @@ def batch_argv():
             continue
         else:
             argv += ["--" + col.replace("_", "-"), val]
+    if "--resume" in argv:  # a job that continues its run takes the checkpoint's parameters: its path alone beside it
+        keep = lambda opt, n: argv[argv.index(opt):argv.index(opt) + n] if opt in argv else []
+        return keep("--resume", 2) + keep("--offload", 2) + keep("--gpu", 1)
     if "--out" not in argv:
         argv += ["--out", os.path.join("results", "batch", row["description"])]
     return argv
@@ -505,24 +515,26 @@ def main(flow, argv=None):
         print("scripts/%s.py: error: %s" % (flow, e), file=sys.stderr)
         sys.exit(EXIT_BAD_PARAMS)
     segforce.require_plugin()
-    if p.offload == "cuda":  # refuse before anything is built
-        try:
-            ok, why = offload.available()
-        except ImportError as e:
-            ok, why = False, "this build has no GPU support (%s)" % e
-        if not ok:
-            print("scripts/%s.py: error: --gpu refused: %s (--offload cpu runs the same step on the CPU cores)" % (flow, why), file=sys.stderr)
-            sys.exit(EXIT_BAD_PARAMS)
     out = os.path.abspath(resume or _out_dir(p))
     try:
+        path = p.offload
         if resume:
             meta_p = CheckpointStore(out).current()[1]["params"]  # refuse a missing or damaged checkpoint before YADE loads anything
             n = flows.Params.from_dict(meta_p).estimate_particles()
             if p.offload and p.offload != meta_p.get("offload") and not meta_p.get("offload"):
                 raise ParameterError("--offload %s: the run in %s steps with YADE's engines, whose steps differ from the offload's in "
                                      "rounding; it cannot move to the offload mid-run (start a new run with --offload %s)" % (p.offload, out, p.offload))
+            path = p.offload or meta_p.get("offload")  # a run on the GPU resumes there unless moved
         else:
             n = p.estimate_particles()
+        if path == "cuda":  # refuse before anything is built
+            try:
+                ok, why = offload.available()
+            except ImportError as e:
+                ok, why = False, "this build has no GPU support (%s)" % e
+            if not ok:
+                raise ParameterError("--gpu refused: %s (--offload cpu runs the same step on the CPU cores%s)"
+                                     % (why, "; beside --resume it moves the run there" if resume else ""))
         check_writable(out, CHECKPOINT_BYTES_PER_SPHERE * n + RESULTS_BYTES)
         lock = _lock(out)  # noqa: F841 (held until the process ends)
     except (CheckpointError, OSError, RunFailed, ParameterError) as e:
@@ -551,7 +563,7 @@ def main(flow, argv=None):
     except (RunFailed, RuntimeError) as e:
         log("FAILED: %s" % e)
         try:
-            results.write_json(os.path.join(out, "summary.json"), {"status": "failed", "error": str(e), "params": p.as_dict(), "time": O.time})
+            results.write_json(os.path.join(out, "summary.json"), {"status": "failed", "error": str(e), "params": run.p.as_dict(), "time": O.time})
         except OSError:
             pass  # the disk that failed the checkpoint may fail this too: the log has the reason
         sys.exit(EXIT_FAILED)

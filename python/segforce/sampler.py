@@ -65,6 +65,17 @@ def slab_sum(pieces, n_slabs, weight=None):
     return np.bincount(slab, vol if weight is None else vol * weight[sphere], minlength=n_slabs)
 
 
+def layer_means(pieces, v, large, n_slabs):
+    """Per slab: solid volume [m^3], volume-weighted mean velocity (n_slabs, 3) [m/s] and large-sphere volume
+    fraction c_l, from slab_pieces' pieces, the spheres' velocities v (n, 3) and their species (large: bool, n);
+    NaN in an empty slab."""
+    solid = slab_sum(pieces, n_slabs)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_v = np.stack([slab_sum(pieces, n_slabs, v[:, c]) for c in range(3)], axis=1) / solid[:, None]
+        cl = slab_sum(pieces, n_slabs, np.asarray(large, float)) / solid
+    return solid, mean_v, cl
+
+
 def layer_geometry(z, r, edges):
     """The pieces of slab_pieces and, per slab: the solid centroid [m] (NaN if empty) and the height the spheres
     occupy [m], from the lowest sphere bottom to the highest sphere top, clipped to the slab (0 if empty)."""
@@ -129,11 +140,8 @@ class ProfileSampler:
         area = O.cell.hSize[0, 0] * O.cell.hSize[1, 1]
         pieces, zc, occupied = layer_geometry(z, r, self.edges)
         nz = len(self.edges) - 1
-        solid = slab_sum(pieces, nz)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean_v = np.stack([slab_sum(pieces, nz, v[:, c]) for c in range(3)], axis=1) / solid[:, None]
-            u = mean_v[:, 0]
-            cl = slab_sum(pieces, nz, self.large.astype(float)) / solid
+        solid, mean_v, cl = layer_means(pieces, v, self.large, nz)
+        u = mean_v[:, 0]
         phi = solid / (area * dz)
         mv = np.nan_to_num(mean_v)
         stress = _utils.getStressProfile(area * dz, nz, dz, self.edges[0], list(mv[:, 0]), list(mv[:, 1]), list(mv[:, 2]))[0]

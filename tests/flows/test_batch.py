@@ -77,6 +77,29 @@ class Batch(unittest.TestCase):
                     self.assertEqual(json.load(fh)["why"], "signal 15")
             self.assertEqual(processes_with_env("YADE_BATCH=" + table), [], "jobs still running after the batch launcher returned")
 
+    def test_a_row_with_a_resume_column_continues_its_run(self):
+        # the row keeps its other columns; beside --resume they are dropped (the run's parameters are its checkpoint's)
+        with tempfile.TemporaryDirectory() as tmp:
+            table = os.path.join(tmp, "table.txt")
+            batch = lambda: subprocess.run([os.path.join(BUILD, "yade-segforce-batch"), table, SCRIPT], cwd=tmp, capture_output=True,
+                                           text=True, timeout=900)
+            with open(table, "w") as f:
+                f.write("description size L W H avg_start avg_end sample restart_every stop_at\nrow smoke 4 3 8 0.01 0.02 0.005 0.005 0.01\n")
+            r = batch()
+            self.assertEqual(r.returncode, 0, (r.stdout + r.stderr)[-3000:])
+            run = os.path.join(tmp, "results", "batch", "row")
+            self.assertTrue(os.path.exists(os.path.join(run, "CHECKPOINT")))
+            self.assertFalse(os.path.exists(os.path.join(run, "summary.json")))
+            with open(table, "w") as f:
+                f.write("description size L W H avg_start avg_end sample restart_every stop_at resume\n"
+                        "row smoke 4 3 8 0.01 0.02 0.005 0.005 * results/batch/row\n")
+            r = batch()
+            self.assertEqual(r.returncode, 0, (r.stdout + r.stderr)[-3000:])
+            with open(os.path.join(run, "summary.json")) as fh:
+                self.assertEqual(json.load(fh)["params"]["avg_end"], 0.02)
+            with open(os.path.join(run, "log.txt")) as fh:
+                self.assertIn("resumed linear-gravity at t = 0.0100 s", fh.read())
+
     def test_log_pattern_into_a_missing_directory_is_refused(self):
         with tempfile.TemporaryDirectory() as tmp:
             table = os.path.join(tmp, "table.txt")

@@ -5,7 +5,7 @@ import unittest
 import numpy as np
 
 from segforce import stats
-from segforce.sampler import FIELDS, SERIES_FIELDS, ProfileSampler, layer_geometry, layer_gradients, slab_pieces, slab_sum
+from segforce.sampler import FIELDS, SERIES_FIELDS, ProfileSampler, layer_geometry, layer_gradients, layer_means, slab_pieces, slab_sum
 
 D = 0.004  # d_l [m]
 
@@ -47,6 +47,14 @@ class Geometry(unittest.TestCase):
         self.assertGreater((table > 0).sum(), 2 * n)  # the slabs are thin: most spheres span several
         w = rng.normal(size=n)
         np.testing.assert_allclose(slab_sum((sphere, slab, vol, moment), 30, w), table.T @ w, rtol=1e-9, atol=1e-9 * np.abs(table.T @ w).max())
+        # the sampled fields: volume-weighted mean velocity and the large spheres' volume fraction, as from the table
+        v, large = rng.normal(size=(n, 3)), r > D / 2 * 0.8
+        solid, mean_v, cl = layer_means((sphere, slab, vol, moment), v, large, 30)
+        full = table.sum(axis=0) > 0
+        np.testing.assert_allclose(solid, table.sum(axis=0), rtol=1e-12, atol=1e-12 * table.max())
+        np.testing.assert_allclose(mean_v[full], (table.T @ v)[full] / table.sum(axis=0)[full, None], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(cl[full], table[large].sum(axis=0)[full] / table.sum(axis=0)[full], rtol=1e-12)
+        self.assertTrue(np.all(np.isnan(cl[~full])))
         _, _, occ = layer_geometry(z, r, edges)
         inside = table > 0
         top = np.where(inside, (z + r)[:, None], -np.inf).max(axis=0)

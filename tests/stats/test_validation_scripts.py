@@ -172,7 +172,7 @@ class Scaling(unittest.TestCase):
                 self.assertGreater(float(x["wall_per_simulated_s"]), 0)
             self.assertGreater(float(r[1]["wall_per_simulated_s"]), float(r[0]["wall_per_simulated_s"]))  # more spheres cost more
             with open("/proc/cpuinfo") as fh:  # each timing names its processor (the runs' summary.json machine)
-                cpu = next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
+                cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), "")
             self.assertEqual([x["machine"] for x in r], [cpu, cpu])
             for x in r:  # the step alone is faster than the run with its sampling and checks
                 self.assertGreater(float(x["stepping_particle_steps_per_s"]), float(x["particle_steps_per_s"]))
