@@ -444,7 +444,7 @@ class Run:
                     "steps": steps_done(p), "wall_time_s": self.wall_used + self.wall_now(), "settling_wall_time_s": self.settle_wall,
                     "engines": [e.__class__.__name__ for e in O.engines], "health_checks_passed": self.escape_checks,
                     "diagnostics": self.diag.summary(p.d_s), "steady": steady_state, "cost": self.cost_split(),
-                    # the last leg's machine (a resumed run's earlier legs may have run elsewhere: legs.jsonl)
+                    # the last leg's machine (a moved run's earlier legs: path_moves)
                     "machine": self.machine(), "path_moves": self.path_moves}
         summary, rows = results.summary(p, self.bed, sampler.result(), forces, run_info, self.lid, lid_pressure, series=series)
         why = results.write_run(self.out, summary, rows)
@@ -521,7 +521,7 @@ def main(flow, argv=None):
         if resume:
             meta_p = CheckpointStore(out).current()[1]["params"]  # refuse a missing or damaged checkpoint before YADE loads anything
             n = flows.Params.from_dict(meta_p).estimate_particles()
-            if p.offload and p.offload != meta_p.get("offload") and not meta_p.get("offload"):
+            if p.offload and not meta_p.get("offload"):
                 raise ParameterError("--offload %s: the run in %s steps with YADE's engines, whose steps differ from the offload's in "
                                      "rounding; it cannot move to the offload mid-run (start a new run with --offload %s)" % (p.offload, out, p.offload))
             path = p.offload or meta_p.get("offload")  # a run on the GPU resumes there unless moved
