@@ -1,5 +1,6 @@
 // Unit tests of the segregation-force model library (no YADE, no Python).
 #include "SegregationModel.hpp"
+#include "../Refusal.hpp"
 
 #include <gtest/gtest.h>
 
@@ -23,17 +24,6 @@ constexpr double kRho = 1000.0; // kg/m^3, the paper's particle density
 constexpr double kPhi = 0.55;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// Message of the std::invalid_argument thrown by f, or "" if none.
-template <class F> std::string invalidArgumentMessage(F&& f)
-{
-	try {
-		f();
-	} catch (const std::invalid_argument& e) {
-		return e.what();
-	}
-	return "";
-}
 
 bool sameBits(double a, double b) { return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, sizeof a) == 0; }
 
@@ -74,7 +64,7 @@ TEST(IntruderFit, ConstantsCanBeOverridden)
 	fit.c2k = 0.0;
 	EXPECT_DOUBLE_EQ(fk(2.0, fit), 0.19 * std::tanh(1.0 / 0.59));
 	fit.R1g = 0.0;
-	EXPECT_NE(invalidArgumentMessage([&] { fg(2.0, fit); }).find("R1g"), std::string::npos);
+	EXPECT_NE(refusalOf([&] { fg(2.0, fit); }).find("R1g"), std::string::npos);
 }
 
 // ------------------------------------------------------------------------------------- intruder force
@@ -125,21 +115,21 @@ TEST(IntruderForce, OptionalShearRateFloor)
 
 TEST(IntruderForce, BadInputNamesTheArgument)
 {
-	EXPECT_NE(invalidArgumentMessage([] { intruderForce(0.0, 0, 1, 1, 0, kRho); }).find("R must be"),
+	EXPECT_NE(refusalOf([] { intruderForce(0.0, 0, 1, 1, 0, kRho); }).find("R must be"),
 	          std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { intruderForce(-2.0, 0, 1, 1, 0, kRho); }).find("R must be"),
+	EXPECT_NE(refusalOf([] { intruderForce(-2.0, 0, 1, 1, 0, kRho); }).find("R must be"),
 	          std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { intruderForce(2.0, 0, -1, 1, 0, kRho); }).find("p must be"),
+	EXPECT_NE(refusalOf([] { intruderForce(2.0, 0, -1, 1, 0, kRho); }).find("p must be"),
 	          std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { intruderForce(2.0, 0, 1, kNaN, 0, kRho); }).find("gdot must be"),
+	EXPECT_NE(refusalOf([] { intruderForce(2.0, 0, 1, kNaN, 0, kRho); }).find("gdot must be"),
 	          std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { intruderForce(2.0, 0, 1, 1, 0, 0.0); }).find("rho must be"),
+	EXPECT_NE(refusalOf([] { intruderForce(2.0, 0, 1, 1, 0, 0.0); }).find("rho must be"),
 	          std::string::npos);
 	const double      R[] = { 2.0, 1.5, -1.0 };
 	double            g[3], k[3], t[3];
 	std::uint8_t      fl[3];
 	const double      one = 1.0, zero = 0.0;
-	const std::string msg = invalidArgumentMessage([&] {
+	const std::string msg = refusalOf([&] {
 		intruderForceArray(3, { R, 1 }, { &zero, 0 }, { &one, 0 }, { &one, 0 }, { &zero, 0 }, { &kRho, 0 },
 		                   { &kStandardGravity, 0 }, { &zero, 0 }, {}, g, k, t, fl);
 	});
@@ -271,10 +261,10 @@ TEST(MixtureForce, NegativeAFlagAndIntervalOfK)
 
 TEST(MixtureForce, BadInputNamesTheArgument)
 {
-	EXPECT_NE(invalidArgumentMessage([] { mixtureForce(1, 0, 1.5, 1); }).find("cl must be"), std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { mixtureForce(1, 0, -0.1, 1); }).find("cl must be"), std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { mixtureForce(kNaN, 0, 0.5, 1); }).find("Fl0 must be"), std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { mixtureForce(1, 0, 0.5, kInf); }).find("cos_theta"), std::string::npos);
+	EXPECT_NE(refusalOf([] { mixtureForce(1, 0, 1.5, 1); }).find("cl must be"), std::string::npos);
+	EXPECT_NE(refusalOf([] { mixtureForce(1, 0, -0.1, 1); }).find("cl must be"), std::string::npos);
+	EXPECT_NE(refusalOf([] { mixtureForce(kNaN, 0, 0.5, 1); }).find("Fl0 must be"), std::string::npos);
+	EXPECT_NE(refusalOf([] { mixtureForce(1, 0, 0.5, kInf); }).find("cos_theta"), std::string::npos);
 }
 
 TEST(TanhRatio, SeriesAndDirectFormAgree)
@@ -325,11 +315,11 @@ TEST(Gradient, CentralInsideOneSidedAtTheEdges)
 	EXPECT_EQ(du[3], (3.0 - 5.0) / 0.5);
 	// Decreasing z works too; non-monotonic z and a single point do not.
 	EXPECT_DOUBLE_EQ(gradient({ 1.0, 2.0 }, { 1.0, 0.0 })[0], -1.0);
-	EXPECT_NE(invalidArgumentMessage([] {
+	EXPECT_NE(refusalOf([] {
 		          gradient({ 1.0, 2.0, 3.0 }, { 0.0, 1.0, 1.0 });
 	          }).find("z must be"),
 	          std::string::npos);
-	EXPECT_NE(invalidArgumentMessage([] { gradient({ 1.0 }, { 0.0 }); }).find("at least 2"), std::string::npos);
+	EXPECT_NE(refusalOf([] { gradient({ 1.0 }, { 0.0 }); }).find("at least 2"), std::string::npos);
 }
 
 // ---------------------------------------------------------------------------------- imposed profiles
@@ -370,7 +360,7 @@ TEST(ImposedProfiles, LithostaticPressure)
 	EXPECT_DOUBLE_EQ(litho.pressure(0.0), 3.0 * P0); // the paper: from P0 at the top to 3 P0 at the bottom
 	EXPECT_DOUBLE_EQ(litho.gradient(), -kRho * kPhi * kStandardGravity);
 	const LithostaticPressure bad { P0, H, kRho, 1.5 };
-	EXPECT_NE(invalidArgumentMessage([&] { bad.pressure(0.0); }).find("phi"), std::string::npos);
+	EXPECT_NE(refusalOf([&] { bad.pressure(0.0); }).find("phi"), std::string::npos);
 }
 
 // ----------------------------------------------------------------------------------------- profiles

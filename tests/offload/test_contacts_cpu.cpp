@@ -4,7 +4,7 @@
 #include "Beds.hpp"
 
 #include "offload/SystemCommon.hpp"
-#include "Refusal.hpp"
+#include "../Refusal.hpp"
 
 #include <gtest/gtest.h>
 
