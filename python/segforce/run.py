@@ -208,8 +208,8 @@ class Run:
         if getattr(self, "_mass", None) is None:
             self._mass = np.array([O.bodies[i].state.mass for i in self.bed.ids])
         u = offload.bed_state(self.bed.ids)[1][:, 0]  # in bulk from a resident offload
-        m = self._mass
-        return {"u_mean": float(m @ u / m.sum()), "u_rms": float(np.sqrt(m @ u ** 2 / m.sum())), "lid_height": self.lid_height()}
+        u_mean, u_rms = steady.mass_weighted_velocity(self._mass, u)
+        return {"u_mean": u_mean, "u_rms": u_rms, "lid_height": self.lid_height()}
 
     @classmethod
     def resume(cls, out, log, path=None):

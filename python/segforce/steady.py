@@ -107,6 +107,16 @@ def transient_end(t, y, window, tolerance=0.0):
     return end
 
 
+def mass_weighted_velocity(m, u):
+    """The record's velocities: mass-weighted mean and rms of u over the spheres of masses m [m/s]. Sums by math.fsum,
+    exactly rounded and so independent of the spheres' order and of the machine: a BLAS dot product (m @ u) rounds
+    by its own blocking, which differs between builds and processors (a run moved to the GPU machine gave records
+    1e-15 off the CPU's for the same state), and the record must repeat to the bit wherever the run steps."""
+    m, u = np.asarray(m, float), np.asarray(u, float)
+    mass = math.fsum(m)
+    return math.fsum(m * u) / mass, math.sqrt(math.fsum(m * u * u) / mass)
+
+
 class Series:
     """Values recorded every `period` of simulated time from t = 0, between steps (the run driver calls poll()), for
     the transient's detection; its state travels with a checkpoint, so that a resumed run has the same record."""

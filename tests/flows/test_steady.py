@@ -3,6 +3,7 @@ ends its transient where its drift across a window falls to the noise, a series 
 noise is steady from the start and rarely fails by chance, and the recorder's state survives a checkpoint."""
 import math
 import unittest
+from fractions import Fraction
 
 import numpy as np
 
@@ -69,6 +70,24 @@ class Criterion(unittest.TestCase):
             steady.window_test([0, 1], [1, 2])
         with self.assertRaisesRegex(ValueError, "non-finite"):
             steady.window_test([0, 1, 2], [1, float("nan"), 2])
+
+
+class RecordedVelocity(unittest.TestCase):
+    def test_mass_weighted_velocity_is_exact_and_independent_of_order(self):
+        rng = np.random.default_rng(3)
+        m = rng.choice([1.0e-4, 1.25e-5], 20000) * (1 + 1e-3 * rng.standard_normal(20000))  # two species' masses [kg]
+        u = 2.0 + rng.standard_normal(20000)  # [m/s]
+        mean, rms = steady.mass_weighted_velocity(m, u)
+        # the oracle: the float products summed exactly (fractions), rounded once
+        exact = sum(Fraction(x) for x in m * u)
+        self.assertEqual(mean, float(exact) / float(sum(Fraction(x) for x in m)))
+        self.assertAlmostEqual(rms, math.sqrt(float(np.sum(m * u * u) / np.sum(m))), delta=1e-12)
+        # any order of the spheres gives the same bits (a BLAS dot product need not)
+        for seed in range(5):
+            order = np.random.default_rng(seed).permutation(len(m))
+            self.assertEqual(steady.mass_weighted_velocity(m[order], u[order]), (mean, rms))
+        # equal velocities: their value, whatever the masses
+        self.assertEqual(steady.mass_weighted_velocity(m, np.full(len(m), 1.5)), (1.5, 1.5))
 
 
 class Recorder(unittest.TestCase):
