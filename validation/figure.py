@@ -23,6 +23,7 @@ import math
 import os
 import subprocess
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -220,8 +221,18 @@ def _plt():
     return plt
 
 
+def finish(fig, path, title, handles, ncol):
+    """Title (wrapped to the figure's width), one legend below the panels, and the files: a narrow figure (a
+    partial one of a single column) keeps its title and legend inside its width."""
+    fig.suptitle("\n".join(textwrap.wrap(title, max(30, int(fig.get_figwidth() * 14)))), fontsize=10)
+    save(fig, path, legend_rows=plots.legend_below(fig, handles, ncol=ncol))
+
+
 def save(fig, path, legend_rows=1):
-    fig.tight_layout(rect=(0, 0.035 * legend_rows + 0.01, 1, 0.97))
+    """The panels laid out above a legend of legend_rows (~0.16 in each; tight_layout makes room for the title
+    itself), then PNG and PDF."""
+    height = fig.get_figheight()
+    fig.tight_layout(rect=(0, min(0.3, (0.16 * legend_rows + 0.1) / height), 1, 1 - 0.05 / height))
     fig.savefig(path + ".png", dpi=110)
     fig.savefig(path + ".pdf")
     _plt().close(fig)
@@ -308,9 +319,7 @@ def field_figure(path, runs, title):
     for ax in axes.flat:
         ax.set_ylim(0, 1)
         ax.tick_params(labelsize=7)
-    fig.suptitle(title, fontsize=10)
-    plots.legend_below(fig, handles, ncol=6)
-    save(fig, path)
+    finish(fig, path, title, handles, ncol=6)
 
 
 # ------------------------------------------------------------------------------------------- forces
@@ -333,9 +342,7 @@ def force_figure(path, runs, title, imposed=True):
         axes[i][0].set_ylabel("(%s)   z/H" % letter)
     for ax in axes.flat:
         ax.tick_params(labelsize=7)
-    fig.suptitle(title, fontsize=10)
-    plots.legend_below(fig, handles, ncol=5)
-    save(fig, path, legend_rows=2)
+    finish(fig, path, title, handles, ncol=5)
 
 
 def concentration_figure(path, runs, title):
@@ -349,9 +356,7 @@ def concentration_figure(path, runs, title):
         ax.set_title("(%s) $c_l$ = %g" % ("ab"[j], s["params"]["c_l"]), fontsize=9)
         ax.set_xlabel(r"$\hat F_l$, $\hat F_s$")
     axes[0][0].set_ylabel("z/H")
-    fig.suptitle(title, fontsize=10)
-    plots.legend_below(fig, handles, ncol=3)
-    save(fig, path, legend_rows=3)
+    finish(fig, path, title, handles, ncol=3)
 
 
 def varying_figure(path, runs, title):
@@ -391,9 +396,7 @@ def varying_figure(path, runs, title):
     for ax in axes.flat:
         ax.set_ylim(0, 1)
         ax.tick_params(labelsize=7)
-    fig.suptitle(title, fontsize=10)
-    plots.legend_below(fig, handles, ncol=5)
-    save(fig, path, legend_rows=2)
+    finish(fig, path, title, handles, ncol=5)
 
 
 # ------------------------------------------------------------------------------------------- figure 1

@@ -66,14 +66,17 @@ def inertial_panel(ax, rows):
 
 
 def legend_below(fig, handles, ncol=4):
-    """One legend for the whole figure, below the panels (outside the data)."""
+    """One legend for the whole figure, below the panels (outside the data), in at most ncol columns and no more
+    than the figure's width holds (~2.4 in an entry); returns its rows."""
     seen, hs, ls = set(), [], []
     for h, l in handles:
         if l not in seen:
             seen.add(l)
             hs.append(h)
             ls.append(l)
-    fig.legend(hs, ls, loc="lower center", ncol=min(ncol, len(ls)), fontsize=7, frameon=False)
+    ncol = max(1, min(ncol, len(ls), int(fig.get_figwidth() / 2.4)))
+    fig.legend(hs, ls, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
+    return -(-len(ls) // ncol)
 
 
 def shade_below_model_range(axes, rows):
