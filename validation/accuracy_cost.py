@@ -10,7 +10,10 @@ split in two:
     bias         its interior mean minus that of a reference run, larger and longer than the base (by default
                  2x the footprint and 3x the window; --reference-args), given with its uncertainty
                  sqrt(SE^2 + SE_ref^2); total = sqrt(SE^2 + bias^2) is what one such run is off by, typically.
-The presets themselves (--presets; smoke and reduced by default, paper where its run exists) are marked on the plot.
+The presets themselves (--presets; smoke and reduced by default, paper where its run exists) are marked on the plot;
+--preset-run PRESET=DIR takes a preset's finished run from DIR instead (a paper-size run made elsewhere, e.g. by
+validation/figure.py or on a GPU machine); a run moved between paths (--resume DIR --gpu) has a wall time that spans
+both machines, and its row says so.
 --seeds N repeats the base and every knob setting (not the reference, nor the presets) with seeds 1..N (their packings): its row is then the mean over
 the seeds, SE = sd/sqrt(N) from their scatter (the honest error bar: at reduced size one run's own SE understates the
 seed-to-seed spread), the bias that mean's, and the total error what one run of that setting is off by, typically:
@@ -316,6 +319,24 @@ def write_outputs(out, rows, ref_rows):
     figure.save(fig, os.path.join(out, "accuracy_cost"))
 
 
+def preset_runs(ap, a):
+    """--preset-run's {(flow, 'preset <name>'): directory}, each checked: a finished run of one of the map's flows at
+    that preset's size."""
+    given = {}
+    for item in a.preset_run:
+        preset, _, d = item.partition("=")
+        s = figure.finished_summary(d) if d else None
+        if s is None:
+            ap.error("--preset-run %s: no finished run in %r (its summary.json with layers)" % (item, d))
+        size, flow = s["params"].get("size"), s["flow"]["name"]
+        if preset not in a.presets or size != preset:
+            ap.error("--preset-run %s: the run in %s is at size %s; give it as %s=DIR, with %s among --presets" % (item, d, size, size, size))
+        if flow not in a.flows:
+            ap.error("--preset-run %s: the run is of flow %s, not among --flows (%s)" % (item, flow, ",".join(a.flows)))
+        given[(flow, "preset " + preset)] = os.path.abspath(d)
+    return given
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="validation/accuracy_cost.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default="reduced", choices=("smoke", "reduced", "paper"), help="the preset the knobs move from")
@@ -326,6 +347,8 @@ def main(argv=None):
     ap.add_argument("--reference-args", default=None, help="options of the reference run on top of the base (default: 2x L and W, 3x window)")
     ap.add_argument("--presets", type=lambda s: [x for x in s.split(",") if x], default=["smoke", "reduced", "paper"],
                     help="presets to mark (paper only where its run exists already); '' for none")
+    ap.add_argument("--preset-run", action="append", default=[], metavar="PRESET=DIR",
+                    help="a preset's finished run, taken from DIR (its flow and size say which row); repeatable")
     figure.add_offload_options(ap)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--seeds", type=int, default=1, help="seeds per setting (1..N) of the base and the knobs; the reference and presets run once")
@@ -343,9 +366,12 @@ def main(argv=None):
     for k in a.knobs:
         if k not in KNOBS:
             ap.error("unknown knob %s; the knobs: %s" % (k, ", ".join(KNOBS)))
+    given = preset_runs(ap, a)
     runs = plan(a)
     for r in runs:
         r["out"] = os.path.join(a.out, "runs", r["flow"], tag_of(r["args"], r["launcher"]))
+        if r["role"] == "preset" and (r["flow"], r["label"]) in given:
+            r["out"], r["only_if_done"] = given[(r["flow"], r["label"])], True
     if a.dry_run:
         for r in runs:
             print("%-16s %-10s %-40s %s" % (r["flow"], r["knob"], r["label"] + (" seed %d" % r["seed"] if a.seeds > 1 else ""), " ".join(r["launcher"] + r["args"])))
@@ -376,6 +402,10 @@ def main(argv=None):
         if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
             row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
         row["jobs"], row["beside_other_work"] = measured_beside(r["outs"])
+        moves = [m for x in summaries for m in x.get("path_moves", [])]
+        if moves:  # its wall time is the sum of its legs on each machine
+            row["status"] += "; moved " + ", ".join("%s -> %s at t = %.3g s" % (m["from"], m["to"], m["t"]) for m in moves) + \
+                ": the wall time spans both machines"
         rows.append(row)
         if r["role"] == "reference":
             ref_rows[r["flow"]] = row

@@ -60,6 +60,17 @@ class AccuracyCost(unittest.TestCase):
             self.assertEqual(rc, 0, log[-3000:])
             self.assertEqual([x["status"] for x in rows(os.path.join(d, "accuracy_cost.csv"))], ["reused"] * 3)
             self.assertLess(time.time() - t0, 60)
+            # a preset's run made elsewhere (--preset-run): its row reads that run; one of another size is refused
+            base1 = os.path.join(d, "runs", "linear-gravity", "size-smoke-" + "-".join(a.lstrip("-") for a in TINY.split()))
+            given = [x if x != "" else "smoke" for x in args] + ["--preset-run", "smoke=" + base1]
+            rc, log = script("accuracy_cost.py", *given)
+            self.assertEqual(rc, 0, log[-3000:])
+            rp = rows(os.path.join(d, "accuracy_cost.csv"))
+            self.assertEqual([(x["knob"], x["status"]) for x in rp], [("base", "reused"), ("dt", "reused"), ("reference", "reused"), ("preset", "reused")])
+            self.assertEqual(rp[3]["F_l"], rp[0]["F_l"])
+            rc, log = script("accuracy_cost.py", *[x if x != "" else "paper" for x in args], "--preset-run", "paper=" + base1)
+            self.assertEqual(rc, 2, log[-2000:])
+            self.assertIn("is at size smoke; give it as smoke=DIR", log)
             # two seeds a setting: seed 1 is the run above, seed 2 runs; the reference runs once. The row is the seeds' mean,
             # SE their sd/sqrt(2), and the total error sqrt(sd^2 + bias^2), what one such run is off by
             rc, log = script("accuracy_cost.py", *args, "--seeds", "2", "--jobs", "2")
