@@ -18,6 +18,8 @@ list, so forces are summed in another order). Every --restart-every simulated se
 through YADE's serialization in memory and continues from the copy; a checkpoint is written from those very bytes,
 so a resumed run and one that ran through continue from the same state, to the last bit. A signal is answered at the
 next restart point (a second one at once, off that grid: the resumed run is then valid but not bit-identical).
+A fixed-gap flow's gap stage, before shear onset, has its own restart points and checkpoints (gap_stage_hook); a run
+resumed from one of them takes the stage on (scene.continue_gap_stage).
 """
 import contextlib
 import fcntl
@@ -157,6 +159,8 @@ class Run:
         self.t_start = time.time()  # this session's wall clock, settling included
         self.settle_wall = 0.0
         self.sampler = None   # made at the first sample (_sampler)
+        self.series = None    # the steady-state record, from shear onset (_new_series)
+        self.gap_state = None  # during a fixed-gap flow's gap stage: its state (scene.gap_stage), kept with checkpoints
         # wall seconds of the driver's own work, by kind (summary.json's "cost"; kept across resumes)
         self.costs = {"sampling": 0.0, "health_checks": 0.0, "steady_record": 0.0, "restart_points": 0.0, "checkpoints": 0.0}
 
@@ -170,11 +174,17 @@ class Run:
 
     # ---- set-up ----
     def build(self):
+        """The scene to shear onset: built afresh, or the gap stage of a resumed run taken on from its checkpoint."""
         p = self.p
-        self.phase = "settling"
-        test_hook("settling")
-        self.bed = scene.build(p, log=self.log)
-        self.settle_wall = time.time() - self.t_start
+        self._last_ckpt = time.time()
+        if self.gap_state is not None:
+            self.bed = scene.continue_gap_stage(p, self.bed, self.gap_state, log=self.log, hook=self.gap_stage_hook)
+        else:
+            self.phase = "settling"
+            test_hook("settling")
+            self.bed = scene.build(p, log=self.log, gap_hook=self.gap_stage_hook)
+        self.gap_state = None
+        self.settle_wall = self.wall_used + self.wall_now()  # a resumed gap stage: its earlier legs too
         off = offload.engine()
         if off is not None:  # its phases' timings (summary's cost) are then the run's after settling, as stepping_s is
             off.resetTimings()
@@ -183,6 +193,26 @@ class Run:
         with self.timed("restart_points"):
             self.restart_point()  # t = 0: the first restart point
         self.save_checkpoint("settled")
+
+    def gap_stage_hook(self, bed, state, restart):
+        """scene.gap_stage's hook: the stage's restart points, and its checkpoints (every --checkpoint-every wall
+        seconds and on a signal, as the run's; a second signal at the next record, off the restart grid), after which
+        a signal stops the run (GapStageInterrupted)."""
+        self.bed, self.gap_state, self.phase = bed, state, "gap stage"
+        if restart:
+            self.restart_point()  # its cost counts as the settling's, as the whole stage's does
+            why = "signal %d, in the gap stage" % self.stop_signal if self.stop_signal else \
+                "periodic, in the gap stage" if time.time() - self._last_ckpt >= self.p.checkpoint_every else None
+            if why:
+                self.save_checkpoint(why)
+                self._last_ckpt = time.time()
+        elif self.stop_signal_count > 1:
+            self.save_checkpoint("signal %d, in the gap stage, off the restart grid: a resumed run is valid but not bit-identical"
+                                 % self.stop_signal, on_grid=False)
+        else:
+            return
+        if self.stop_signal:
+            raise scene.GapStageInterrupted()
 
     def _walls(self):
         return [w for w in ("wallBottom", "wallTop") if _engine(w) is not None]
@@ -237,14 +267,19 @@ class Run:
         if "edges" in st:  # checkpoints before the first sample have no sampler yet
             run.sampler = ProfileSampler(run.bed.ids, run.bed.large, 0.0, 1.0, 0, run._walls())
             run.sampler.restore(st)
-        run.series = run._new_series()
-        run.series.restore(st, O.time)
         run.lid = list(st["lid"])
         run.wall_used = meta["wall_used"]
         run.settle_wall = meta["settle_wall"]
         run.k_next = meta["k_next"]
         run.costs.update(meta.get("costs", {}))
         run.diag.restore(meta.get("diagnostics"))
+        if "gap_stage" in meta:  # checkpointed before shear onset: build() takes the gap stage on
+            run.gap_state, run.phase = meta["gap_stage"], "gap stage"
+            log("resumed %s in its gap stage, at %.4f s of it, from %s (checkpoint %s, written for: %s)"
+                % (p.flow, O.time - run.gap_state["t0"], out, os.path.basename(d), meta["why"]))
+            return run
+        run.series = run._new_series()
+        run.series.restore(st, O.time)
         run.phase = "running"
         log("resumed %s at t = %.4f s (step %d) from %s (checkpoint %s, written for: %s)"
             % (p.flow, O.time, steps_done(p), out, os.path.basename(d), meta["why"]))
@@ -271,16 +306,19 @@ class Run:
         meta = {"params": self.p.as_dict(), "bed": self.bed.as_dict(), "time": O.time, "steps": steps_done(self.p), "k_next": self.k_next,
                 "costs": self.costs,
                 "wall_used": self.wall_used + self.wall_now(), "settle_wall": self.settle_wall, "why": why, "on_restart_grid": on_grid,
-                "segforce": segforce.__version__, "diagnostics": self.diag.state(), "path_moves": self.path_moves, "machine": self.machine()}
+                "segforce": segforce.__version__, "diagnostics": self.diag.state(), "path_moves": self.path_moves, "machine": self.machine(),
+                **({"gap_stage": self.gap_state} if self.gap_state is not None else {})}
         try:
             sampler = self.sampler.state() if self.sampler is not None else {}
-            where = self.store.write(lambda path: O.tmpToFile(RESTART_MARK, path), dict(lid=np.array(self.lid), **sampler, **self.series.state()),
+            series = self.series.state() if self.series is not None else {}  # none before shear onset (the gap stage)
+            where = self.store.write(lambda path: O.tmpToFile(RESTART_MARK, path), dict(lid=np.array(self.lid), **sampler, **series),
                                      results.clean(meta))
         except OSError as e:
             raise RunFailed("checkpoint at t = %.4f s could not be written (%s); the last good checkpoint in %s is kept: free some "
                             "space (or fix the directory) and continue with --resume %s" % (O.time, e, self.out, self.out))
         self.costs["checkpoints"] += time.time() - t0
-        self.log("checkpoint (%s) at t = %.4f s: %s" % (why, O.time, where))
+        when = "%.4f s into the gap stage" % (O.time - self.gap_state["t0"]) if self.gap_state is not None else "t = %.4f s" % O.time
+        self.log("checkpoint (%s) at %s: %s" % (why, when, where))
 
     # ---- the loop ----
     def wall_now(self):
@@ -320,6 +358,10 @@ class Run:
                 raise KeyboardInterrupt  # nothing to checkpoint yet: stop now
             self.log("%s during settling: the run stops once the bed has settled and its first checkpoint is written; "
                      "send it again to stop at once (nothing can be resumed then)" % name)
+        elif self.phase == "gap stage":
+            self.log("%s in the gap stage: checkpointing at its next restart point (every %g s simulated)%s"
+                     % (name, self.p.restart_interval, "; send it again to checkpoint at its next record, off the restart grid"
+                        if self.stop_signal_count == 1 else " ... again: at its next record, off the restart grid"))
         elif self.stop_signal_count == 1:
             self.log("%s at t = %.4f s: checkpointing at the next restart point (every %g s simulated); send it again to "
                      "checkpoint at once, off the restart grid" % (name, O.time, self.p.restart_interval))
@@ -554,9 +596,12 @@ def main(flow, argv=None):
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda sig, frame: run.on_signal(sig))
     try:
-        if not resume:
+        if not resume or run.gap_state is not None:
             run.build()
         status = run.loop()
+    except scene.GapStageInterrupted:
+        log("interrupted in the gap stage, at %.4f s of it; continue with: --resume %s" % (O.time - run.gap_state["t0"], out))
+        sys.exit(EXIT_INTERRUPTED)
     except KeyboardInterrupt:
         log("stopped during settling, before the first checkpoint: nothing to resume; start the run again")
         sys.exit(EXIT_INTERRUPTED)

@@ -182,8 +182,26 @@ def contact_engines(p):
             InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_ViscElMat_ViscElMat_ViscElPhys()], [Law2_ScGeom_ViscElPhys_Basic()], label="contacts")]
 
 
-def build(p, log=print):
-    """The scene of flow p.flow at shear onset (t = 0): returns a Bed."""
+class GapStageInterrupted(Exception):
+    """Raised by a gap stage's hook to stop the stage (and the run) after it has written a checkpoint of it."""
+
+
+def build(p, log=print, gap_hook=None):
+    """The scene of flow p.flow at shear onset (t = 0): returns a Bed. gap_hook: see gap_stage."""
+    bed, top = _before_gap_stage(p, log)
+    if p.spec.top == "fixed":
+        top = gap_stage(p, bed, top, log, hook=gap_hook)
+    return _onset(p, bed, top)
+
+
+def continue_gap_stage(p, bed, state, log=print, hook=None):
+    """A scene loaded from a checkpoint written during its gap stage (state: the stage's, from its hook), taken to
+    shear onset as build would have: returns the Bed."""
+    return _onset(p, bed, gap_stage(p, bed, None, log, hook=hook, state=state))
+
+
+def _before_gap_stage(p, log):
+    """The bed packed, settled, topped and driven: (Bed, height of its top [m])."""
     spec = p.spec
     O.reset()
     mat = material(p)
@@ -250,11 +268,13 @@ def build(p, log=print):
         O.bodies[bed.top_clump].state.vel = Vector3(p.U, 0, 0)
     O.engines = O.engines[:-1] + flow_engines + O.engines[-1:]
     arrange_engines(p)
-    if spec.top == "fixed":
-        top = gap_stage(p, bed, top, log)
-        bed.gap = top
+    return bed, top
 
-    # shear onset of the measured run (t = 0): layers assigned now, re-assigned once at reassign_time
+
+def _onset(p, bed, top):
+    """Shear onset of the measured run (t = 0): layers assigned now, re-assigned once at reassign_time."""
+    if p.spec.top == "fixed":
+        bed.gap = top
     layers = LayerRestoringForce(k=p.k, layerThickness=p.layer * p.d_l, zBottom=0.0, largeMask=LARGE_MASK, avgStart=p.avg_start,
                                  avgEnd=p.avg_end, samplePeriod=p.sample, label="restoring",
                                  **({} if math.isnan(p.reassign_time) else {"reassignTime": p.reassign_time}))
@@ -276,7 +296,7 @@ def _lid_height(p, bed, top0):
     return top0 + O.bodies[bed.top_clump].state.pos[2] - bed.top_clump_z0
 
 
-def gap_stage(p, bed, top, log=print):
+def gap_stage(p, bed, top, log=print, hook=None, state=None):
     """The gap of a fixed-gap flow (b, c, g), found at the paper's state: the top wall is a lid under the pressure the
     paper reports for the flow (Params.gap_pressure) while the flow is driven as in the run (stabilizer, or gravity),
     until the bed has dilated: until the last two consecutive windows of gap_stage_window are each steady by
@@ -287,22 +307,33 @@ def gap_stage(p, bed, top, log=print):
     overshoots as it dilates, and a line through a hump or a trough looks flat (measured at smoke size: flow b rose to
     13.29 d_l at 0.04 s and came back to 12.85 d_l by 0.08 s; flow g compacted by 3 % and rose back 1 % within one
     window). Restoring forces keep the species mixed meanwhile, as from shear onset in the paper. Records what it did
-    in bed.gap_stage; returns the gap [m]."""
+    in bed.gap_stage; returns the gap [m].
+
+    A stage of minutes to hours (the paper's box) is checkpointed like the run: hook(bed, state, restart), if given,
+    is called at the stage's start and after each lid height recorded, with the stage's state (plain numbers: what
+    continue_gap_stage needs) and restart True on the stage's restart points (its start, then the first record at or
+    after each p.restart_interval of it); the run driver passes the scene through its restart point there, writes a
+    checkpoint when one is due, and raises GapStageInterrupted to stop. state: a stage checkpointed mid-way, continued
+    (its restoring force and free lid are in the loaded scene)."""
     from segforce import steady
     P0, how = p.gap_pressure
     window, longest = p.gap_stage_window, p.gap_stage_max
     period = window / (2 * steady.MIN_WINDOW_POINTS)  # lid heights cost nothing: a window holds 40 of them
-    top0 = top
-    keep = LayerRestoringForce(k=p.k, layerThickness=p.layer * p.d_l, zBottom=0.0, largeMask=LARGE_MASK, avgStart=1e30,
-                               avgEnd=float("inf"), label="restoringGapStage")  # forces only, never samples
-    O.engines = O.engines[:-1] + [keep] + O.engines[-1:]
-    arrange_engines(p)
-    stab = _engine("stabilizer")
     rho_phi_g_H = p.rho * p.phi * G0 * p.height
-    log("gap stage: top wall free in z under P0 = %.4g Pa (%s) with the flow driven, until the lid height is steady over "
-        "2 windows of %.3g s (at most %.3g s)" % (P0, how, window, longest))
-    t0, wall0 = O.time, time.time()
-    ts, hs = [], []
+    if state is None:
+        keep = LayerRestoringForce(k=p.k, layerThickness=p.layer * p.d_l, zBottom=0.0, largeMask=LARGE_MASK, avgStart=1e30,
+                                   avgEnd=float("inf"), label="restoringGapStage")  # forces only, never samples
+        O.engines = O.engines[:-1] + [keep] + O.engines[-1:]
+        arrange_engines(p)
+        log("gap stage: top wall free in z under P0 = %.4g Pa (%s) with the flow driven, until the lid height is steady over "
+            "2 windows of %.3g s (at most %.3g s)" % (P0, how, window, longest))
+        state = {"t0": O.time, "top0": top, "wall_s": 0.0, "restart_next": 1, "t": [], "lid_height": []}
+        if hook is not None:
+            hook(bed, state, True)
+    else:
+        log("gap stage continued at t = %.3f s of it (at most %.3g s)" % (O.time - state["t0"], longest))
+    t0, top0, ts, hs = state["t0"], state["top0"], state["t"], state["lid_height"]
+    wall0 = time.time() - state["wall_s"]
     steps = max(1, int(round(period / p.time_step)))
     converged = False
     last_progress = time.time()
@@ -314,6 +345,7 @@ def gap_stage(p, bed, top, log=print):
             last_progress = time.time()
             log("gap stage: t = %.3f s (at most %.3g s), lid at %.3f d_l (settled top %.3f d_l), %.0f s wall"
                 % (ts[-1], longest, hs[-1] / p.d_l, top0 / p.d_l, last_progress - wall0))
+        stab = _engine("stabilizer")  # looked up each time: a restart point on YADE's path reloads the engines
         if stab is not None:
             stab.H = hs[-1]  # the imposed profile spans the gap as it opens
         if ts[-1] >= 2 * window:
@@ -329,6 +361,12 @@ def gap_stage(p, bed, top, log=print):
                                                    steady.fluctuation(t_arr[w], h_arr[w]) <= tol for w in windows)):
                 converged = True
                 break
+        if hook is not None:
+            restart = ts[-1] > state["restart_next"] * p.restart_interval - 0.5 * p.time_step
+            while ts[-1] > state["restart_next"] * p.restart_interval - 0.5 * p.time_step:
+                state["restart_next"] += 1
+            state["wall_s"] = time.time() - wall0
+            hook(bed, state, restart)
     t_arr, h_arr = np.array(ts), np.array(hs)
     # the last window: wholly past the transient once the stage converged (the one before it may hold its tail)
     used = t_arr >= ts[-1] - window - 1e-12
@@ -343,6 +381,7 @@ def gap_stage(p, bed, top, log=print):
         wall.state.vel = Vector3(wall.state.vel[0], 0, 0)
         wall.state.blockedDOFs = "xyzXYZ"
         O.engines = [e for e in O.engines if e.label != "overburden"]
+    stab = _engine("stabilizer")
     if stab is not None:
         stab.H = gap
     O.engines = [e for e in O.engines if e.label != "restoringGapStage"]

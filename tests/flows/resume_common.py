@@ -10,12 +10,13 @@ TINY = ["--size", "smoke", "--L", "4", "--W", "3", "--H", "8", "--avg-start", "0
 COMPARED = ("F_l", "F_s", "F_l_std", "F_s_std", "u", "p", "c_l", "phi", "model_F_l")
 
 
-def launch(*args):
-    return [os.path.join(BUILD, "yade-segforce"), "-n", "-x", SCRIPT] + list(args)
+def launch(*args, flow="linear-gravity"):
+    return [os.path.join(BUILD, "yade-segforce"), "-n", "-x", os.path.join(os.path.dirname(SCRIPT), flow + ".py")] + list(args)
 
 
-def run(*args, env=None, preexec_fn=None, timeout=900):
-    r = subprocess.run(launch(*args), capture_output=True, text=True, timeout=timeout, env=dict(os.environ, **(env or {})), preexec_fn=preexec_fn)
+def run(*args, env=None, preexec_fn=None, timeout=900, flow="linear-gravity"):
+    r = subprocess.run(launch(*args, flow=flow), capture_output=True, text=True, timeout=timeout, env=dict(os.environ, **(env or {})),
+                       preexec_fn=preexec_fn)
     return r.returncode, r.stdout + r.stderr
 
 

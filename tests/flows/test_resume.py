@@ -2,16 +2,14 @@
 same numbers as one that ran through; every interrupted run leaves a checkpoint behind and the log says which; a
 second signal checkpoints at once; an output directory that cannot be written is refused before anything runs, and a
 checkpoint that cannot be written stops the run with the last good one kept."""
-import json
 import os
 import resource
-import subprocess
 import sys
 import tempfile
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from resume_common import TINY, launch, run, same_numbers, summary  # noqa: E402
+from resume_common import TINY, run, same_numbers, summary  # noqa: E402
 
 from segforce.checkpoint import CheckpointStore  # noqa: E402
 
@@ -102,6 +100,38 @@ class Resume(unittest.TestCase):
         rc, log = run("--resume", out)
         self.assertEqual(rc, 0, log[-3000:])
         same_numbers(self, self.ref, summary(out))
+
+
+class GapStage(unittest.TestCase):
+    """A fixed-gap flow's gap stage (minutes at reduced size, hours on a CPU in the paper's box) checkpoints like the
+    run: a signal in it stops the run at the stage's next restart point with a checkpoint, and the resumed run
+    finishes the stage and the run with the uninterrupted one's numbers, the stage's record and gap included."""
+    GAP = TINY + ["--gap-window", "0.01", "--gap-max", "0.04"]
+
+    def test_signal_in_the_gap_stage_checkpoints_and_the_resumed_run_is_the_same(self):
+        for path in ([], ["--offload", "cpu"]):  # YADE's engines (restart points through its serialization), the resident step
+            with self.subTest(path=path), tempfile.TemporaryDirectory() as tmp:
+                full, part = os.path.join(tmp, "full"), os.path.join(tmp, "part")
+                rc, log = run(*self.GAP, *path, "--out", full, flow="exponential")
+                self.assertEqual(rc, 0, log[-3000:])
+                # restart points of the stage at its start, 0.005 and 0.01 s: the signal at the 3rd
+                rc, log = run(*self.GAP, *path, "--out", part, "--checkpoint-every", "1e9", env={"SEGFORCE_TEST_HOOKS": "restart-point=SIGINT@3"},
+                              flow="exponential")
+                self.assertEqual(rc, 130, log[-3000:])
+                self.assertIn("SIGINT in the gap stage: checkpointing at its next restart point", log)
+                self.assertIn("checkpoint (signal 2, in the gap stage) at 0.0102 s into the gap stage", log)
+                self.assertIn("interrupted in the gap stage, at 0.0102 s of it; continue with: --resume", log)
+                _, meta = CheckpointStore(part).current()
+                self.assertEqual(len(meta["gap_stage"]["t"]), len(meta["gap_stage"]["lid_height"]))
+                self.assertAlmostEqual(meta["gap_stage"]["t"][-1], 0.0102, delta=1e-4)
+                rc, log = run("--resume", part, flow="exponential")
+                self.assertEqual(rc, 0, log[-3000:])
+                self.assertIn("resumed exponential in its gap stage, at 0.0102 s of it", log)
+                a, b = summary(full), summary(part)
+                same_numbers(self, a, b)
+                ga, gb = a["state"]["gap_stage"], b["state"]["gap_stage"]
+                for key in ("t", "lid_height", "gap", "converged", "duration_s"):
+                    self.assertEqual(ga[key], gb[key], key)
 
 
 if __name__ == "__main__":
