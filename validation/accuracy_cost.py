@@ -331,6 +331,9 @@ def preset_runs(ap, a):
         size, flow = s["params"].get("size"), s["flow"]["name"]
         if preset not in a.presets or size != preset:
             ap.error("--preset-run %s: the run in %s is at size %s; give it as %s=DIR, with %s among --presets" % (item, d, size, size, size))
+        if preset == a.base and not a.base_args:
+            ap.error("--preset-run %s: the %s preset is the base here, whose run the map makes itself (out/runs/); give it a "
+                     "directory only as another --base's preset" % (item, preset))
         if flow not in a.flows:
             ap.error("--preset-run %s: the run is of flow %s, not among --flows (%s)" % (item, flow, ",".join(a.flows)))
         given[(flow, "preset " + preset)] = os.path.abspath(d)
@@ -404,7 +407,8 @@ def main(argv=None):
         row["jobs"], row["beside_other_work"] = measured_beside(r["outs"])
         moves = [m for x in summaries for m in x.get("path_moves", [])]
         if moves:  # its wall time is the sum of its legs on each machine
-            row["status"] += "; moved " + ", ".join("%s -> %s at t = %.3g s" % (m["from"], m["to"], m["t"]) for m in moves) + \
+            row["status"] += "; moved " + ", ".join("%s -> %s %s" % (m["from"], m["to"], "at t = %.3g s" % m["t"] if m.get("t") is not None else
+                                                               "in the gap stage") for m in moves) + \
                 ": the wall time spans both machines"
         rows.append(row)
         if r["role"] == "reference":

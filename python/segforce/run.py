@@ -199,19 +199,21 @@ class Run:
         seconds and on a signal, as the run's; a second signal at the next record, off the restart grid), after which
         a signal stops the run (GapStageInterrupted)."""
         self.bed, self.gap_state, self.phase = bed, state, "gap stage"
+        spent = self.costs["checkpoints"]  # the stage's checkpoints count as settling, as the whole stage's wall does
         if restart:
-            self.restart_point()  # its cost counts as the settling's, as the whole stage's does
+            self.restart_point()
             why = "signal %d, in the gap stage" % self.stop_signal if self.stop_signal else \
                 "periodic, in the gap stage" if time.time() - self._last_ckpt >= self.p.checkpoint_every else None
             if why:
                 self.save_checkpoint(why)
                 self._last_ckpt = time.time()
+            if self.stop_signal and not why:  # the signal came after the decision above: this restart point still gets it
+                self.save_checkpoint("signal %d, in the gap stage" % self.stop_signal)
         elif self.stop_signal_count > 1:
             self.save_checkpoint("signal %d, in the gap stage, off the restart grid: a resumed run is valid but not bit-identical"
                                  % self.stop_signal, on_grid=False)
-        else:
-            return
-        if self.stop_signal:
+        self.costs["checkpoints"] = spent
+        if self.stop_signal and (restart or self.stop_signal_count > 1):
             raise scene.GapStageInterrupted()
 
     def _walls(self):
@@ -258,9 +260,12 @@ class Run:
         if moved:
             offload.engine().device = path  # its system is made at the next step, from the loaded pair histories
             # with the wall time and the machine of the run so far: the summary's rates span both
-            run.path_moves.append({"t": O.time, "from": was, "to": path, "wall_s": meta["wall_used"], "machine": meta.get("machine")})
-            log("moving the run from the offload on %s to the offload on %s at t = %.4f s (the same bits either way)"
-                % (_PATH_NAMES[was], _PATH_NAMES[path], O.time))
+            # t: the run's time since shear onset; a run moved in its gap stage (before onset) has its time in the stage
+            gap = meta.get("gap_stage")
+            when = {"t": None, "gap_stage_t": O.time - gap["t0"]} if gap else {"t": O.time}
+            run.path_moves.append(dict(when, **{"from": was, "to": path, "wall_s": meta["wall_used"], "machine": meta.get("machine")}))
+            log("moving the run from the offload on %s to the offload on %s %s (the same bits either way)"
+                % (_PATH_NAMES[was], _PATH_NAMES[path], "at %.4f s into its gap stage" % when["gap_stage_t"] if gap else "at t = %.4f s" % O.time))
         O.saveTmp(RESTART_MARK)  # the restart point the run continues from, should it be interrupted at once
         run.bed = scene.Bed.from_dict(meta["bed"])
         st = np.load(os.path.join(d, "state.npz"))
