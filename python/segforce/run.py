@@ -363,10 +363,11 @@ class Run:
                 raise KeyboardInterrupt  # nothing to checkpoint yet: stop now
             self.log("%s during settling: the run stops once the bed has settled and its first checkpoint is written; "
                      "send it again to stop at once (nothing can be resumed then)" % name)
+        elif self.phase == "gap stage" and self.stop_signal_count == 1:
+            self.log("%s in the gap stage: checkpointing at its next restart point (every %g s simulated); send it again to "
+                     "checkpoint at its next lid record, off the restart grid" % (name, self.p.restart_interval))
         elif self.phase == "gap stage":
-            self.log("%s in the gap stage: checkpointing at its next restart point (every %g s simulated)%s"
-                     % (name, self.p.restart_interval, "; send it again to checkpoint at its next record, off the restart grid"
-                        if self.stop_signal_count == 1 else " ... again: at its next record, off the restart grid"))
+            self.log("%s again: checkpointing at the gap stage's next lid record, off the restart grid" % name)
         elif self.stop_signal_count == 1:
             self.log("%s at t = %.4f s: checkpointing at the next restart point (every %g s simulated); send it again to "
                      "checkpoint at once, off the restart grid" % (name, O.time, self.p.restart_interval))
