@@ -194,6 +194,13 @@ class Run:
             self.restart_point()  # t = 0: the first restart point
         self.save_checkpoint("settled")
 
+    def due_checkpoint(self, since_last):
+        """Why a restart point gets a checkpoint: a signal, or --checkpoint-every wall seconds since the last one
+        (since_last [s]); None if neither."""
+        if self.stop_signal:
+            return "signal %d" % self.stop_signal
+        return "periodic" if since_last >= self.p.checkpoint_every else None
+
     def gap_stage_hook(self, bed, state, restart):
         """scene.gap_stage's hook: the stage's restart points, and its checkpoints (every --checkpoint-every wall
         seconds and on a signal, as the run's; a second signal at the next record, off the restart grid), after which
@@ -202,10 +209,9 @@ class Run:
         spent = self.costs["checkpoints"]  # the stage's checkpoints count as settling, as the whole stage's wall does
         if restart:
             self.restart_point()
-            why = "signal %d, in the gap stage" % self.stop_signal if self.stop_signal else \
-                "periodic, in the gap stage" if time.time() - self._last_ckpt >= self.p.checkpoint_every else None
+            why = self.due_checkpoint(time.time() - self._last_ckpt)
             if why:
-                self.save_checkpoint(why)
+                self.save_checkpoint(why + ", in the gap stage")
                 self._last_ckpt = time.time()
             if self.stop_signal and not why:  # the signal came after the decision above: this restart point still gets it
                 self.save_checkpoint("signal %d, in the gap stage" % self.stop_signal)
@@ -433,8 +439,7 @@ class Run:
                     self.restart_point()
                 done = O.time > stop_at - 0.5 * dt
                 # decided after the restart point: a signal that came during it is answered here
-                why = "stop_at" if done else "signal %d" % self.stop_signal if self.stop_signal else \
-                    "periodic" if now - last_ckpt >= p.checkpoint_every else None
+                why = "stop_at" if done else self.due_checkpoint(now - last_ckpt)
                 if why:
                     self.save_checkpoint(why)
                     last_ckpt = time.time()

@@ -362,9 +362,9 @@ def gap_stage(p, bed, top, log=print, hook=None, state=None):
                 converged = True
                 break
         if hook is not None:
-            restart = ts[-1] > state["restart_next"] * p.restart_interval - 0.5 * p.time_step
-            while ts[-1] > state["restart_next"] * p.restart_interval - 0.5 * p.time_step:
-                state["restart_next"] += 1
+            restart = False
+            while ts[-1] > state["restart_next"] * p.restart_interval - 0.5 * p.time_step:  # past the next grid time
+                state["restart_next"], restart = state["restart_next"] + 1, True
             state["wall_s"] = time.time() - wall0
             hook(bed, state, restart)
     t_arr, h_arr = np.array(ts), np.array(hs)
