@@ -21,6 +21,14 @@ scale (RTOL: 1 % for velocities, the paper's "effectively invariant over the ave
 since the pressure of a fixed gap is ~14 times as sensitive as the gap: flow (b) at smoke size ran at 0.61 rho phi
 g0 H at a gap of 12.87 d_l and at 0.37 at 13.24 d_l, so 0.5 % of the gap is ~7 % of the pressure).
 
+Where a quantity has a scale, its window must also fluctuate about its line by no more than that tolerance: the drift
+test alone passes a window holding a jump or an overshoot much shorter than itself, since the jump inflates s as
+much as it bends the line (measured in the paper's box, flow a: the mean velocity jumped from 0 to 7.8 m/s at the
+first record, overshot to 8.9 m/s and was back to 8.3 m/s within ~0.15 s, and the window from t = 0, with s ~ 0.9
+m/s, counted as steady: every transient was reported to end at 0 s). Steady windows fluctuate far less than the
+tolerance (0.01-0.2 of it in every run of the project's results, smoke to paper size), so this costs a steady
+window nothing.
+
 The end of a transient is the start of the earliest window from which every later window (sliding by one point) is
 steady; a series whose last window still drifts has no end (None: not steady by the end of the record).
 """
@@ -33,7 +41,7 @@ MIN_WINDOW_POINTS = 20  # what a window should hold for chance failures to stay 
 RTOL = {"velocity": 0.01, "height": 0.005}  # drifts below these fractions of a quantity's scale count as steady
 CRITERION = ("a window of duration T is steady when the drift of its least-squares line, |b| T, is at most the "
              "standard deviation s of the residuals about it plus twice the drift's standard error, 2 SE(b) T, or below a "
-             "tolerance (1 % of the velocity scale, 0.5 % of a height); the transient ends at the start of the earliest window from which every later window (sliding by one point) "
+             "tolerance (1 % of the velocity scale, 0.5 % of a height), and, with a tolerance, s is within it too; the transient ends at the start of the earliest window from which every later window (sliding by one point) "
              "is steady")
 
 
@@ -68,9 +76,10 @@ def fluctuation(t, y):
 
 
 def is_steady(t, y, tolerance=0.0):
-    """Whether the window (t, y) is steady by the module's criterion, drifts below `tolerance` counting as steady."""
+    """Whether the window (t, y) is steady by the module's criterion: drifts below `tolerance` count as steady, and
+    with a tolerance (> 0) the fluctuation about the line must be within it too (see the module's doc)."""
     drift, threshold = window_test(t, y)
-    return drift <= max(threshold, tolerance)
+    return drift <= max(threshold, tolerance) and (tolerance <= 0 or fluctuation(t, y) <= tolerance)
 
 
 def _window_ends(t, window):

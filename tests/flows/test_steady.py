@@ -46,6 +46,22 @@ class Criterion(unittest.TestCase):
         self.assertEqual(steady.transient_end(t, y, 0.5), 0.0)
         self.assertEqual(steady.transient_end(t, np.full(len(t), 2.0), 0.5), 0.0)  # no noise, no drift
 
+    def test_a_jump_shorter_than_the_window_is_not_hidden_by_the_scatter_it_causes(self):
+        # the paper-size record: the first point before the profile is imposed (u = 0), then the steady value. The drift
+        # test alone passes the window from t = 0 (the jump inflates s as much as it tilts the line); with the series'
+        # tolerance bounding its fluctuation too, the transient ends at the first record after the jump
+        t = np.arange(0, 4, 0.01)
+        for seed in range(3):
+            y = 8.3 + 0.005 * np.random.default_rng(seed).standard_normal(len(t))
+            y[0] = 0.0
+            self.assertTrue(steady.window_test(t[:101], y[:101])[0] <= steady.window_test(t[:101], y[:101])[1])
+            self.assertEqual(steady.transient_end(t, y, 1.0, tolerance=0.083), t[1])
+            # an overshoot of 0.6 over the first 0.11 s ends later than the jump alone
+            y[1:12] += 0.6 * np.sin(np.pi * t[1:12] / 0.11)
+            self.assertGreater(steady.transient_end(t, y, 1.0, tolerance=0.083), 0.05)
+        # without a tolerance (no scale) the criterion is the drift test alone, as for pure noise
+        self.assertEqual(steady.transient_end(t, 3 + 0.1 * np.random.default_rng(4).standard_normal(len(t)), 0.5), 0.0)
+
     def test_noise_windows_rarely_fail_by_chance(self):
         # the module's rates for white noise: 6.6 % at 5 points, 0.4 % at 20 (MIN_WINDOW_POINTS)
         rng = np.random.default_rng(7)
