@@ -283,6 +283,7 @@ class Run:
         run.settle_wall = meta["settle_wall"]
         run.k_next = meta["k_next"]
         run.costs.update(meta.get("costs", {}))
+        run.escape_checks = meta.get("health_checks_passed", 0)  # the legs' checks add up (older checkpoints: none kept)
         run.diag.restore(meta.get("diagnostics"))
         if "gap_stage" in meta:  # checkpointed before shear onset: build() takes the gap stage on
             run.gap_state, run.phase = meta["gap_stage"], "gap stage"
@@ -315,7 +316,7 @@ class Run:
             O.saveTmp(RESTART_MARK)
         t0 = time.time()
         meta = {"params": self.p.as_dict(), "bed": self.bed.as_dict(), "time": O.time, "steps": steps_done(self.p), "k_next": self.k_next,
-                "costs": self.costs,
+                "costs": self.costs, "health_checks_passed": self.escape_checks,
                 "wall_used": self.wall_used + self.wall_now(), "settle_wall": self.settle_wall, "why": why, "on_restart_grid": on_grid,
                 "segforce": segforce.__version__, "diagnostics": self.diag.state(), "path_moves": self.path_moves, "machine": self.machine(),
                 **({"gap_stage": self.gap_state} if self.gap_state is not None else {})}

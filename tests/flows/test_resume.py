@@ -25,13 +25,17 @@ class Resume(unittest.TestCase):
 
     def test_stopped_and_resumed_equals_uninterrupted(self):
         part = os.path.join(self.tmp.name, "part")
-        rc, log = run(*TINY, "--out", part, "--stop-at", "0.025")  # mid-window
+        # no progress lines (each adds a health check when the wall clock says so): the count below is exact
+        rc, log = run(*TINY, "--progress-every", "1e6", "--out", part, "--stop-at", "0.025")  # mid-window
         self.assertEqual(rc, 0, log[-3000:])
         self.assertIn("continue with: --resume", log)
         self.assertFalse(os.path.exists(os.path.join(part, "summary.json")))
         rc, log = run("--resume", part)
         self.assertEqual(rc, 0, log[-3000:])
         same_numbers(self, self.ref, summary(part))
+        # every sample is checked for escapes and NaN, and the finished run once more: the legs' checks add up (a resume
+        # that forgot the first leg's would count only the samples after t = 0.025 s)
+        self.assertEqual(summary(part)["checks"]["health_checks_passed"], self.ref["samples"] + 1)
 
     def test_signal_during_a_restart_point_checkpoints_there(self):
         # the race a fresh-clone CI run hit: SIGINT while the scene is being copied through YADE's serialization. The
