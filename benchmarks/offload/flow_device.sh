@@ -17,13 +17,22 @@ mkdir -p "$OUT"
 . "$SRC/benchmarks/offload/bundle_env.sh"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader >>"$OUT/gpu.txt"
 echo "cores: $(nproc)" >>"$OUT/gpu.txt"
+# the leg's conditions in RUN_DIR/legs.jsonl, as validation/figure.py's start_or_resume records a leg on this machine
+# (its beside_other_work reads them; RUNS_AT_ONCE: the runs started together, flows_device.sh's count)
+case " $* " in *" --help "*) ;; *)
+  case " $* " in *" --resume "*) RESUMED=true ;; *) RESUMED=false ;; esac
+  mkdir -p "$RUN_DIR"
+  printf '{"started": "%s", "runs_at_once": %d, "cores": %d, "load_1min": %s, "resumed": %s, "gpu": "%s"}\n' \
+    "$(date +%Y-%m-%dT%H:%M:%S)" "${RUNS_AT_ONCE:-1}" "$(nproc)" "$(cut -d' ' -f1 /proc/loadavg)" "$RESUMED" \
+    "$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1)" >>"$RUN_DIR/legs.jsonl" ;;
+esac
 T0=$(date +%s)
 PYTHONUNBUFFERED=1 timeout -s INT -k "${KILL_AFTER:-300}" "$LIMIT" "$SRC/tools/yade-bundle/yade-segforce-bundle" -j"${THREADS:-$(nproc)}" -n -x "$SRC/scripts/$FLOW.py" "$@" >"$OUT/stdout.txt" 2>&1
 rc=$?
 echo "$FLOW exit $rc after $(( $(date +%s) - T0 )) s" | tee -a "$OUT/gpu.txt"
 grep -v "^Welcome\|^Using\|^TCP\|^XMLRPC\|^Running\|^\[segforce [0-9:]*\] t = " "$OUT/stdout.txt" | tail -25
 grep "^\[segforce [0-9:]*\] t = " "$OUT/stdout.txt" | tail -3
-for f in log.txt summary.json profiles.csv series.npz; do [ -f "$RUN_DIR/$f" ] && cp "$RUN_DIR/$f" "$OUT/"; done
+for f in log.txt summary.json profiles.csv series.npz legs.jsonl; do [ -f "$RUN_DIR/$f" ] && cp "$RUN_DIR/$f" "$OUT/"; done
 if [ -f "$RUN_DIR/CHECKPOINT" ]; then # the current checkpoint's meta (time, costs so far) and its size
   C=$RUN_DIR/checkpoints/$(cat "$RUN_DIR/CHECKPOINT")
   cp "$C/meta.json" "$OUT/checkpoint_meta.json"

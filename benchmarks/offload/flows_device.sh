@@ -16,12 +16,13 @@ RUNS=${TMPDIR:-/tmp}/segforce-$SIZE-gpu
 mkdir -p "$RUNS" "$OUT"
 sh "$HERE/flow_device.sh" "$STAGE" "$RUNS/unpack.out" 1 "$RUNS/none" linear-gravity --help >/dev/null 2>&1 # the bundle, once
 EXTRA="$*" # options without spaces in them
+N=0; for f in $(echo "$FLOWS" | tr , ' '); do [ -f "$RUNS/$f/summary.json" ] || N=$((N + 1)); done # the runs started together
 for f in $(echo "$FLOWS" | tr , ' '); do
   d=$RUNS/$f
   if [ -f "$d/summary.json" ]; then continue; fi
   if [ -f "$d/CHECKPOINT" ]; then ARGS="--resume $d"; else ARGS="--size $SIZE --gpu --out $d $EXTRA"; fi
   # shellcheck disable=SC2086
-  THREADS=${THREADS:-2} sh "$HERE/flow_device.sh" "$STAGE" "$d.out" "$LIMIT" "$d" "$f" $ARGS >"$d.console" 2>&1 &
+  RUNS_AT_ONCE=$N THREADS=${THREADS:-2} sh "$HERE/flow_device.sh" "$STAGE" "$d.out" "$LIMIT" "$d" "$f" $ARGS >"$d.console" 2>&1 &
 done
 wait
 for f in $(echo "$FLOWS" | tr , ' '); do
