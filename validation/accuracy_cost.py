@@ -10,6 +10,9 @@ split in two:
     bias         its interior mean minus that of a reference run, larger and longer than the base (by default
                  2x the footprint and 3x the window; --reference-args), given with its uncertainty
                  sqrt(SE^2 + SE_ref^2); total = sqrt(SE^2 + bias^2) is what one such run is off by, typically.
+                 --reference-run DIR takes a flow's reference from a finished run instead (e.g. the paper's box,
+                 made by validation/figure.py or on a GPU machine): a reference must be at least as tall as the
+                 paper's box, since the box's height biases F by ~0.1 (validation/reports/2026-12-22-accuracy-cost-a-H/).
 The presets themselves (--presets; smoke and reduced by default, paper where its run exists) are marked on the plot;
 --preset-run PRESET=DIR takes a preset's finished run from DIR instead (a paper-size run made elsewhere, e.g. by
 validation/figure.py or on a GPU machine); a run moved between paths (--resume DIR --gpu) has a wall time that spans
@@ -181,9 +184,14 @@ def plan(a):
                     continue
                 label, args, launcher = setting(knob, v, base)
                 runs.append(dict(flow=flow, knob=knob, label=label, args=base_args + args, launcher=launcher, role="knob"))
-        ref = shlex.split(a.reference_args) if a.reference_args is not None else \
-            ["--L", "%g" % (2 * base.L), "--W", "%g" % (2 * base.W), "--avg-end", "%g" % (base.avg_start + 3 * (base.avg_end - base.avg_start))]
-        runs.append(dict(flow=flow, knob="reference", label="reference (%s)" % " ".join(ref), args=base_args + ref, launcher=[], role="reference"))
+        if flow in a.reference_runs:  # made elsewhere (reference_runs): read, never run here
+            d, size = a.reference_runs[flow]
+            runs.append(dict(flow=flow, knob="reference", label="reference (the %s run in %s)" % (size, os.path.relpath(d, SRC)),
+                             args=["--size", size], launcher=[], role="reference", only_if_done=True, given_out=d))
+        else:
+            ref = shlex.split(a.reference_args) if a.reference_args is not None else \
+                ["--L", "%g" % (2 * base.L), "--W", "%g" % (2 * base.W), "--avg-end", "%g" % (base.avg_start + 3 * (base.avg_end - base.avg_start))]
+            runs.append(dict(flow=flow, knob="reference", label="reference (%s)" % " ".join(ref), args=base_args + ref, launcher=[], role="reference"))
         for preset in a.presets:
             if preset == a.base and not extra:
                 continue  # the base run is that preset
@@ -340,6 +348,34 @@ def preset_runs(ap, a):
     return given
 
 
+# what a reference run must share with the base: the physics, not the box, the time step or the windows
+SAME_PHYSICS = ("R", "c_l", "cl_profile", "theta", "rho", "tc", "en", "mu", "phi")
+
+
+def reference_runs(ap, a):
+    """--reference-run's {flow: (directory, size)}, each checked: a finished run of one of the map's flows with the
+    base's physics (SAME_PHYSICS), at most one per flow, not beside --reference-args."""
+    given = {}
+    for d in a.reference_run:
+        s = figure.finished_summary(d)
+        if s is None:
+            ap.error("--reference-run %s: no finished run there (its summary.json with layers)" % d)
+        flow = s["flow"]["name"]
+        if flow not in a.flows:
+            ap.error("--reference-run %s: the run is of flow %s, not among --flows (%s)" % (d, flow, ",".join(a.flows)))
+        if flow in given:
+            ap.error("--reference-run %s: flow %s has a reference already (%s)" % (d, flow, given[flow][0]))
+        base, _ = make_params(flow, ["--size", a.base] + shlex.split(a.base_args))
+        differ = [k for k in SAME_PHYSICS if s["params"].get(k) != getattr(base, k)]
+        if differ:
+            ap.error("--reference-run %s: its physics is not the base's (%s): a bias against it would measure that" %
+                     (d, ", ".join("%s %s against %s" % (k, s["params"].get(k), getattr(base, k)) for k in differ)))
+        given[flow] = (os.path.abspath(d), s["params"].get("size"))
+    if given and a.reference_args is not None:
+        ap.error("--reference-run and --reference-args: one reference per flow (the run given, or one made with the args)")
+    return given
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="validation/accuracy_cost.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default="reduced", choices=("smoke", "reduced", "paper"), help="the preset the knobs move from")
@@ -348,6 +384,8 @@ def main(argv=None):
     ap.add_argument("--knobs", type=lambda s: s.split(","), default=list(KNOBS))
     ap.add_argument("--values", action="append", default=[], metavar="KNOB=V1,V2", help="knob values (module doc); repeatable")
     ap.add_argument("--reference-args", default=None, help="options of the reference run on top of the base (default: 2x L and W, 3x window)")
+    ap.add_argument("--reference-run", action="append", default=[], metavar="DIR",
+                    help="a flow's reference taken from a finished run in DIR (its flow says which; the base's physics); repeatable")
     ap.add_argument("--presets", type=lambda s: [x for x in s.split(",") if x], default=["smoke", "reduced", "paper"],
                     help="presets to mark (paper only where its run exists already); '' for none")
     ap.add_argument("--preset-run", action="append", default=[], metavar="PRESET=DIR",
@@ -370,9 +408,10 @@ def main(argv=None):
         if k not in KNOBS:
             ap.error("unknown knob %s; the knobs: %s" % (k, ", ".join(KNOBS)))
     given = preset_runs(ap, a)
+    a.reference_runs = reference_runs(ap, a)
     runs = plan(a)
     for r in runs:
-        r["out"] = os.path.join(a.out, "runs", r["flow"], tag_of(r["args"], r["launcher"]))
+        r["out"] = r.get("given_out") or os.path.join(a.out, "runs", r["flow"], tag_of(r["args"], r["launcher"]))
         if r["role"] == "preset" and (r["flow"], r["label"]) in given:
             r["out"], r["only_if_done"] = given[(r["flow"], r["label"])], True
     if a.dry_run:

@@ -71,6 +71,23 @@ class AccuracyCost(unittest.TestCase):
             rc, log = script("accuracy_cost.py", *[x if x != "" else "paper" for x in args], "--preset-run", "paper=" + base1)
             self.assertEqual(rc, 2, log[-2000:])
             self.assertIn("is at size smoke; give it as smoke=DIR", log)
+            # a reference made elsewhere (--reference-run, e.g. the paper's box): the bias is against that run's mean, none
+            # is made here; one of other physics, or beside --reference-args, is refused before any run
+            noref = [x for i, x in enumerate(args) if x != "--reference-args" and args[i - 1] != "--reference-args"]
+            dt20 = os.path.join(d, "runs", "linear-gravity", "size-smoke-" + "-".join(a.lstrip("-") for a in TINY.split()) + "-dt-7.5e-06")
+            rc, log = script("accuracy_cost.py", *noref, "--reference-run", dt20)
+            self.assertEqual(rc, 0, log[-3000:])
+            rr = rows(os.path.join(d, "accuracy_cost.csv"))
+            self.assertEqual([(x["knob"], x["status"]) for x in rr], [("base", "reused"), ("dt", "reused"), ("reference", "reused")])
+            self.assertIn("the smoke run in", rr[2]["setting"])
+            self.assertEqual(rr[2]["F_l"], rr[1]["F_l"])  # the reference row is the dt run's
+            self.assertAlmostEqual(float(rr[0]["F_l_bias"]), float(rr[0]["F_l"]) - float(rr[1]["F_l"]), delta=3e-5)
+            self.assertAlmostEqual(float(rr[1]["F_l_bias"]), 0.0, delta=1e-12)
+            for bad, why in (([a if a != TINY else TINY + " --R 3" for a in noref], "its physics is not the base's (R 2.0 against 3.0)"),
+                             (args, "one reference per flow")):
+                rc, log = script("accuracy_cost.py", *bad, "--reference-run", dt20)
+                self.assertEqual(rc, 2, log[-2000:])
+                self.assertIn(why, log)
             # two seeds a setting: seed 1 is the run above, seed 2 runs; the reference runs once. The row is the seeds' mean,
             # SE their sd/sqrt(2), and the total error sqrt(sd^2 + bias^2), what one such run is off by
             rc, log = script("accuracy_cost.py", *args, "--seeds", "2", "--jobs", "2")
