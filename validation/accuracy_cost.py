@@ -11,8 +11,9 @@ split in two:
                  2x the footprint and 3x the window; --reference-args), given with its uncertainty
                  sqrt(SE^2 + SE_ref^2); total = sqrt(SE^2 + bias^2) is what one such run is off by, typically.
                  --reference-run DIR takes a flow's reference from a finished run instead (e.g. the paper's box,
-                 made by validation/figure.py or on a GPU machine): a reference must be at least as tall as the
-                 paper's box, since the box's height biases F by ~0.1 (validation/reports/2026-12-22-accuracy-cost-a-H/).
+                 made by validation/figure.py or on a GPU machine): a reference should be as tall as the paper's
+                 box, since the box's height biases F by ~0.1 (validation/reports/2026-12-22-accuracy-cost-a-H/). A row
+                 whose run is the reference itself (a preset given as the same directory) has no bias: it says so.
 The presets themselves (--presets; smoke and reduced by default, paper where its run exists) are marked on the plot;
 --preset-run PRESET=DIR takes a preset's finished run from DIR instead (a paper-size run made elsewhere, e.g. by
 validation/figure.py or on a GPU machine); a run moved between paths (--resume DIR --gpu) has a wall time that spans
@@ -230,6 +231,7 @@ def measure(run, summaries, ref):
                particle_steps_per_s=mean([x["particle_steps_per_s"] for x in summaries if x["particle_steps_per_s"]]),
                threads=int(run["launcher"][1]) if run["launcher"][:1] == ["-j"] else 1)
     theirs = interior_se(ref, run.get("ref_out"))
+    is_ref = run["role"] == "reference" or run.get("ref_out") in run["outs"]  # no bias against itself
     mine = None  # the first seed's own SEs, read only where one seed gives the row
     for sp in ("l", "s"):
         Fs = [x["interior"].get("F_" + sp) for x in summaries if x["interior"].get("F_" + sp) is not None]
@@ -242,11 +244,11 @@ def measure(run, summaries, ref):
             F, (se, own), spread = s["interior"].get("F_" + sp), mine[sp], None
         row["F_" + sp], row["F_%s_sem" % sp], row["F_%s_sem_own" % sp], row["F_%s_seed_sd" % sp] = F, se, own, spread
         rF, rse = (ref["interior"].get("F_" + sp), theirs[sp][0]) if ref else (None, None)
-        bias = F - rF if F is not None and rF is not None and run["role"] != "reference" else None
+        bias = F - rF if F is not None and rF is not None and not is_ref else None
         row["F_%s_bias" % sp] = bias
         row["F_%s_bias_sigma" % sp] = math.hypot(se, rse) if se is not None and rse is not None and bias is not None else None
         one_run = spread if spread is not None else se  # what one run scatters by
-        row["F_%s_error" % sp] = math.hypot(one_run, bias) if one_run is not None and bias is not None else se if run["role"] == "reference" else None
+        row["F_%s_error" % sp] = math.hypot(one_run, bias) if one_run is not None and bias is not None else se if is_ref else None
         # without its own SE (a series too short to trust) a run is still off by about its bias at least
         row["F_%s_error_floor" % sp] = abs(bias) if row["F_%s_error" % sp] is None and bias is not None else None
     return row
@@ -348,8 +350,16 @@ def preset_runs(ap, a):
     return given
 
 
-# what a reference run must share with the base: the physics, not the box, the time step or the windows
-SAME_PHYSICS = ("R", "c_l", "cl_profile", "theta", "rho", "tc", "en", "mu", "phi")
+# what a reference run must share with the base: the physics (spheres, material, driving, concentration), not the box,
+# the time step or the windows; U is not compared, since the presets scale it with the height (U ~ H^1.5 keeps I)
+SAME_PHYSICS = ("d_l", "R", "spread", "rho", "tc", "en", "mu", "phi", "c_l", "cl_profile", "cl_min", "cl_max", "theta", "P0",
+                "kv_top", "kv_bottom", "exp_u0")
+
+
+def _same(x, y):
+    """Parameter values equal, None (a summary's unset) and NaN (Params' unset) counting as one."""
+    unset = lambda v: v is None or (isinstance(v, float) and math.isnan(v))
+    return (unset(x) and unset(y)) or x == y
 
 
 def reference_runs(ap, a):
@@ -366,7 +376,7 @@ def reference_runs(ap, a):
         if flow in given:
             ap.error("--reference-run %s: flow %s has a reference already (%s)" % (d, flow, given[flow][0]))
         base, _ = make_params(flow, ["--size", a.base] + shlex.split(a.base_args))
-        differ = [k for k in SAME_PHYSICS if s["params"].get(k) != getattr(base, k)]
+        differ = [k for k in SAME_PHYSICS if not _same(s["params"].get(k), getattr(base, k))]
         if differ:
             ap.error("--reference-run %s: its physics is not the base's (%s): a bias against it would measure that" %
                      (d, ", ".join("%s %s against %s" % (k, s["params"].get(k), getattr(base, k)) for k in differ)))
@@ -416,7 +426,8 @@ def main(argv=None):
             r["out"], r["only_if_done"] = given[(r["flow"], r["label"])], True
     if a.dry_run:
         for r in runs:
-            print("%-16s %-10s %-40s %s" % (r["flow"], r["knob"], r["label"] + (" seed %d" % r["seed"] if a.seeds > 1 else ""), " ".join(r["launcher"] + r["args"])))
+            print("%-16s %-10s %-40s %s" % (r["flow"], r["knob"], r["label"] + (" seed %d" % r["seed"] if a.seeds > 1 else ""),
+                                            "read from " + r["out"] if r.get("only_if_done") else " ".join(r["launcher"] + r["args"])))
         return
     os.makedirs(a.out, exist_ok=True)
 
@@ -443,6 +454,8 @@ def main(argv=None):
         row["status"] = "; ".join(sorted(set(g[2] for g in group)))
         if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
             row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
+        if r["role"] != "reference" and r["ref_out"] in r["outs"]:
+            row["status"] += "; the reference's own run: no bias"
         row["jobs"], row["beside_other_work"] = measured_beside(r["outs"])
         moves = [m for x in summaries for m in x.get("path_moves", [])]
         if moves:  # its wall time is the sum of its legs on each machine

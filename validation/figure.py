@@ -157,11 +157,12 @@ def beside_other_work(legs):
     """Whether a run's wall time was measured beside work other than its driver's own runs: True where a leg started
     with the cores' 1-minute load above what the driver's runs explain, runs_at_once + 0.5 (runs_at_once, not
     runs_at_once - 1: the average lags, and a run starts as the one it replaces ends, so two runs at a time start
-    at a load of ~2); None where no leg was recorded. A rough test: it catches a test suite or a second driver on a
-    2-core machine (a load of 3-4), not a short burst."""
+    at a load of ~2), times the threads of each (a leg's "threads", 1 where not recorded: figure.py's runs take one;
+    a GPU machine's leg records its -j); None where no leg was recorded. A rough test: it catches a test suite or a
+    second driver on a 2-core machine (a load of 3-4), not a short burst."""
     if not legs:
         return None
-    return any(leg["load_1min"] > leg["runs_at_once"] + 0.5 for leg in legs)
+    return any(leg["load_1min"] > leg["runs_at_once"] * leg.get("threads", 1) + 0.5 for leg in legs)
 
 
 def run_logged(cmd, out):

@@ -18,12 +18,13 @@ mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader >>"$OUT/gpu.txt"
 echo "cores: $(nproc)" >>"$OUT/gpu.txt"
 # the leg's conditions in RUN_DIR/legs.jsonl, as validation/figure.py's start_or_resume records a leg on this machine
-# (its beside_other_work reads them; RUNS_AT_ONCE: the runs started together, flows_device.sh's count)
+# (its beside_other_work reads them; RUNS_AT_ONCE: the runs started together, flows_device.sh's count; threads: each
+# run's host threads, which the cores' load counts)
 case " $* " in *" --help "*) ;; *)
   case " $* " in *" --resume "*) RESUMED=true ;; *) RESUMED=false ;; esac
   mkdir -p "$RUN_DIR"
-  printf '{"started": "%s", "runs_at_once": %d, "cores": %d, "load_1min": %s, "resumed": %s, "gpu": "%s"}\n' \
-    "$(date +%Y-%m-%dT%H:%M:%S)" "${RUNS_AT_ONCE:-1}" "$(nproc)" "$(cut -d' ' -f1 /proc/loadavg)" "$RESUMED" \
+  printf '{"started": "%s", "runs_at_once": %d, "threads": %d, "cores": %d, "load_1min": %s, "resumed": %s, "gpu": "%s"}\n' \
+    "$(date +%Y-%m-%dT%H:%M:%S)" "${RUNS_AT_ONCE:-1}" "${THREADS:-$(nproc)}" "$(nproc)" "$(cut -d' ' -f1 /proc/loadavg)" "$RESUMED" \
     "$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1)" >>"$RUN_DIR/legs.jsonl" ;;
 esac
 T0=$(date +%s)

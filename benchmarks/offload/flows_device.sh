@@ -32,7 +32,7 @@ for f in $(echo "$FLOWS" | tr , ' '); do
 done
 LIST=""
 for f in $(echo "$FLOWS" | tr , ' '); do
-  for x in "$f/summary.json" "$f/log.txt" "$f.out/stdout.txt" "$f.out/gpu.txt"; do [ -f "$RUNS/$x" ] && LIST="$LIST $x"; done
+  for x in "$f/summary.json" "$f/log.txt" "$f/legs.jsonl" "$f.out/stdout.txt" "$f.out/gpu.txt"; do [ -f "$RUNS/$x" ] && LIST="$LIST $x"; done
 done
 # shellcheck disable=SC2086
 [ -n "$LIST" ] && tar -C "$RUNS" -czf "$OUT/$SIZE-gpu.tar.gz" $LIST

@@ -300,7 +300,7 @@ def gap_stage(p, bed, top, log=print, hook=None, state=None):
     """The gap of a fixed-gap flow (b, c, g), found at the paper's state: the top wall is a lid under the pressure the
     paper reports for the flow (Params.gap_pressure) while the flow is driven as in the run (stabilizer, or gravity),
     until the bed has dilated: until the last two consecutive windows of gap_stage_window are each steady by
-    segforce.steady's criterion (height tolerance, which bounds their fluctuation about their line too), and the
+    segforce.steady's drift test (height tolerance) with their fluctuation about their line within it too, and the
     mean heights of the four half-windows they span all lie within it of their overall mean, or until gap_stage_max
     (a warning). The wall is then fixed at the lid's mean height over the last window. Two windows and their quarters, not one window's line: the bed
     overshoots as it dilates, and a line through a hump or a trough looks flat (measured at smoke size: flow b rose to
@@ -356,7 +356,7 @@ def gap_stage(p, bed, top, log=print, hook=None, state=None):
             quarters = np.minimum(((t_arr[span] - (ts[-1] - 2 * window)) / (0.5 * window)).astype(int), 3)
             flat = all(abs(h_arr[span][quarters == q].mean() - h_arr[span].mean()) <= tol for q in range(4) if (quarters == q).any())
             windows = [w for w in (before, last) if w.sum() >= steady.MIN_POINTS]
-            if len(windows) == 2 and flat and all(steady.is_steady(t_arr[w], h_arr[w], tol) for w in windows):
+            if len(windows) == 2 and flat and all(steady.is_steady(t_arr[w], h_arr[w], tol, max_fluctuation=tol) for w in windows):
                 converged = True
                 break
         if hook is not None:

@@ -21,13 +21,16 @@ scale (RTOL: 1 % for velocities, the paper's "effectively invariant over the ave
 since the pressure of a fixed gap is ~14 times as sensitive as the gap: flow (b) at smoke size ran at 0.61 rho phi
 g0 H at a gap of 12.87 d_l and at 0.37 at 13.24 d_l, so 0.5 % of the gap is ~7 % of the pressure).
 
-Where a quantity has a scale, its window must also fluctuate about its line by no more than that tolerance: the drift
+Where a quantity has a scale, a window must also not fluctuate about its line by more than the record's steady noise
+allows: s at most max(tolerance, NOISE_FACTOR s_end), s_end the fluctuation of the record's last window. The drift
 test alone passes a window holding a jump or an overshoot much shorter than itself, since the jump inflates s as
-much as it bends the line (measured in the paper's box, flow a: the mean velocity jumped from 0 to 7.8 m/s at the
-first record, overshot to 8.9 m/s and was back to 8.3 m/s within ~0.15 s, and the window from t = 0, with s ~ 0.9
-m/s, counted as steady: every transient was reported to end at 0 s). Steady windows fluctuate far less than the
-tolerance (0.01-0.2 of it in every run of the project's results, smoke to paper size), so this costs a steady
-window nothing.
+much as it tilts the line (measured in the paper's box, flow d: the mean velocity jumped from 0 to 7.8 m/s at the
+first record, overshot to 8.9 m/s and was back to 8.3 m/s within ~0.15 s; the window from t = 0, with s ~ 0.8 m/s
+against the end's 0.004, counted as steady, and every transient of flows a and d was reported to end at 0 s). Not
+the tolerance alone: steady noise exceeds it in small boxes (the last window's s/tolerance is 0.03-0.08 at paper size,
+up to 0.7 for a lid at reduced size and 1.2 for u_rms of the wall-driven flow at reduced size), so a bound of the
+tolerance would call a steady record unsteady; twice the end's own noise leaves room for its variation from window
+to window (the ratio of two white-noise windows' s exceeds 2 in 0.3 % of draws at 20 points, measured).
 
 The end of a transient is the start of the earliest window from which every later window (sliding by one point) is
 steady; a series whose last window still drifts has no end (None: not steady by the end of the record).
@@ -39,9 +42,11 @@ import numpy as np
 MIN_POINTS = 3  # a line and a residual need three points
 MIN_WINDOW_POINTS = 20  # what a window should hold for chance failures to stay rare (see above)
 RTOL = {"velocity": 0.01, "height": 0.005}  # drifts below these fractions of a quantity's scale count as steady
+NOISE_FACTOR = 2.0  # a window fluctuating more than this times the record's last window holds part of the transient
 CRITERION = ("a window of duration T is steady when the drift of its least-squares line, |b| T, is at most the "
              "standard deviation s of the residuals about it plus twice the drift's standard error, 2 SE(b) T, or below a "
-             "tolerance (1 % of the velocity scale, 0.5 % of a height), and, with a tolerance, s is within it too; the transient ends at the start of the earliest window from which every later window (sliding by one point) "
+             "tolerance (1 % of the velocity scale, 0.5 % of a height), and, with a tolerance, s is at most the larger of it and "
+             "twice the s of the record's last window; the transient ends at the start of the earliest window from which every later window (sliding by one point) "
              "is steady")
 
 
@@ -75,11 +80,11 @@ def fluctuation(t, y):
     return _fit(t, y)[1]
 
 
-def is_steady(t, y, tolerance=0.0):
-    """Whether the window (t, y) is steady by the module's criterion: drifts below `tolerance` count as steady, and
-    with a tolerance (> 0) the fluctuation about the line must be within it too (see the module's doc)."""
+def is_steady(t, y, tolerance=0.0, max_fluctuation=None):
+    """Whether the window (t, y) is steady by the module's drift test, drifts below `tolerance` counting as steady,
+    and, given max_fluctuation, its fluctuation about its line is at most that."""
     drift, threshold = window_test(t, y)
-    return drift <= max(threshold, tolerance) and (tolerance <= 0 or fluctuation(t, y) <= tolerance)
+    return drift <= max(threshold, tolerance) and (max_fluctuation is None or fluctuation(t, y) <= max_fluctuation)
 
 
 def _window_ends(t, window):
@@ -106,11 +111,16 @@ def transient_end(t, y, window, tolerance=0.0):
     if (np.diff(t) <= 0).any():
         raise ValueError("t must increase strictly")
     ends = _window_ends(t, window)
+    judged = [i for i in range(len(t)) if ends[i] >= 0 and ends[i] - i >= MIN_POINTS]
+    if not judged:
+        return None
+    bound = None
+    if tolerance > 0:  # the record's steady noise: its last window's fluctuation (the module's doc)
+        last = judged[-1]
+        bound = max(tolerance, NOISE_FACTOR * fluctuation(t[last:ends[last]], y[last:ends[last]]))
     end = None
-    for i in range(len(t) - 1, -1, -1):  # from the last window backwards: the run of steady windows reaching the end
-        if ends[i] < 0 or ends[i] - i < MIN_POINTS:
-            continue
-        if not is_steady(t[i:ends[i]], y[i:ends[i]], tolerance):
+    for i in reversed(judged):  # from the last window backwards: the run of steady windows reaching the end
+        if not is_steady(t[i:ends[i]], y[i:ends[i]], tolerance, bound):
             break
         end = float(t[i])
     return end

@@ -59,8 +59,11 @@ class Criterion(unittest.TestCase):
             # an overshoot of 0.6 over the first 0.11 s ends later than the jump alone
             y[1:12] += 0.6 * np.sin(np.pi * t[1:12] / 0.11)
             self.assertGreater(steady.transient_end(t, y, 1.0, tolerance=0.083), 0.05)
-        # without a tolerance (no scale) the criterion is the drift test alone, as for pure noise
-        self.assertEqual(steady.transient_end(t, 3 + 0.1 * np.random.default_rng(4).standard_normal(len(t)), 0.5), 0.0)
+        # steady noise larger than the tolerance (a small box) is no transient: the bound is the record's own late noise
+        noisy = 1.0 + 0.01 * np.random.default_rng(6).standard_normal(len(t))
+        self.assertEqual(steady.transient_end(t, noisy, 1.0, tolerance=0.005), 0.0)
+        noisy[0] = 0.5  # ... and a jump in it still shows
+        self.assertEqual(steady.transient_end(t, noisy, 1.0, tolerance=0.005), t[1])
 
     def test_noise_windows_rarely_fail_by_chance(self):
         # the module's rates for white noise: 6.6 % at 5 points, 0.4 % at 20 (MIN_WINDOW_POINTS)

@@ -78,11 +78,12 @@ class AccuracyCost(unittest.TestCase):
             rc, log = script("accuracy_cost.py", *noref, "--reference-run", dt20)
             self.assertEqual(rc, 0, log[-3000:])
             rr = rows(os.path.join(d, "accuracy_cost.csv"))
-            self.assertEqual([(x["knob"], x["status"]) for x in rr], [("base", "reused"), ("dt", "reused"), ("reference", "reused")])
+            self.assertEqual([(x["knob"], x["status"].split(";")[0]) for x in rr], [("base", "reused"), ("dt", "reused"), ("reference", "reused")])
             self.assertIn("the smoke run in", rr[2]["setting"])
             self.assertEqual(rr[2]["F_l"], rr[1]["F_l"])  # the reference row is the dt run's
             self.assertAlmostEqual(float(rr[0]["F_l_bias"]), float(rr[0]["F_l"]) - float(rr[1]["F_l"]), delta=3e-5)
-            self.assertAlmostEqual(float(rr[1]["F_l_bias"]), 0.0, delta=1e-12)
+            self.assertEqual(rr[1]["F_l_bias"], "")  # the dt run is the reference: no bias against itself, and it says so
+            self.assertIn("the reference's own run", rr[1]["status"])
             for bad, why in (([a if a != TINY else TINY + " --R 3" for a in noref], "its physics is not the base's (R 2.0 against 3.0)"),
                              (args, "one reference per flow")):
                 rc, log = script("accuracy_cost.py", *bad, "--reference-run", dt20)

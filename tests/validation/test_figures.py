@@ -103,6 +103,16 @@ class NewRuns(unittest.TestCase):
                     self.assertNotIn("--offload", argv)
 
 
+class Legs(unittest.TestCase):
+    def test_beside_other_work_counts_each_runs_threads(self):
+        leg = dict(started="2026-12-22T14:20:21", runs_at_once=1, cores=16, load_1min=2.2, resumed=True)
+        self.assertTrue(figure.beside_other_work([leg]))  # one single-threaded run does not load 2.2 cores
+        self.assertFalse(figure.beside_other_work([dict(leg, threads=2)]))  # a 2-thread run does (flow_device.sh's -j)
+        self.assertTrue(figure.beside_other_work([dict(leg, threads=2, load_1min=3.0)]))
+        self.assertFalse(figure.beside_other_work([dict(leg, runs_at_once=2, load_1min=2.2)]))
+        self.assertIsNone(figure.beside_other_work([]))
+
+
 class FinishedOnly(unittest.TestCase):
     """--finished-only: a figure from the runs that finished (paper-size runs made elsewhere and copied in), the
     others listed as not run and never started (the launcher does not exist)."""
