@@ -196,8 +196,9 @@ def plan(a):
         for preset in a.presets:
             if preset == a.base and not extra:
                 continue  # the base run is that preset
+            given = a.preset_dirs.get((flow, "preset " + preset))  # --preset-run's: read, never run here
             runs.append(dict(flow=flow, knob="preset", label="preset %s" % preset, args=["--size", preset] + path, launcher=[], role="preset",
-                             only_if_done=(preset == "paper")))
+                             only_if_done=(preset == "paper" or given is not None), given_out=given))
     seeded = []
     for r in runs:  # seed 1 is the flows' default: its run is the one a single-seed map made
         seeds = range(1, a.seeds + 1) if r["role"] in ("base", "knob") else [1]
@@ -231,7 +232,6 @@ def measure(run, summaries, ref):
                particle_steps_per_s=mean([x["particle_steps_per_s"] for x in summaries if x["particle_steps_per_s"]]),
                threads=int(run["launcher"][1]) if run["launcher"][:1] == ["-j"] else 1)
     theirs = interior_se(ref, run.get("ref_out"))
-    is_ref = run["role"] == "reference" or run.get("ref_out") in run["outs"]  # no bias against itself
     mine = None  # the first seed's own SEs, read only where one seed gives the row
     for sp in ("l", "s"):
         Fs = [x["interior"].get("F_" + sp) for x in summaries if x["interior"].get("F_" + sp) is not None]
@@ -244,11 +244,11 @@ def measure(run, summaries, ref):
             F, (se, own), spread = s["interior"].get("F_" + sp), mine[sp], None
         row["F_" + sp], row["F_%s_sem" % sp], row["F_%s_sem_own" % sp], row["F_%s_seed_sd" % sp] = F, se, own, spread
         rF, rse = (ref["interior"].get("F_" + sp), theirs[sp][0]) if ref else (None, None)
-        bias = F - rF if F is not None and rF is not None and not is_ref else None
+        bias = F - rF if F is not None and rF is not None and not run["is_reference"] else None  # no bias against itself
         row["F_%s_bias" % sp] = bias
         row["F_%s_bias_sigma" % sp] = math.hypot(se, rse) if se is not None and rse is not None and bias is not None else None
         one_run = spread if spread is not None else se  # what one run scatters by
-        row["F_%s_error" % sp] = math.hypot(one_run, bias) if one_run is not None and bias is not None else se if is_ref else None
+        row["F_%s_error" % sp] = math.hypot(one_run, bias) if one_run is not None and bias is not None else se if run["is_reference"] else None
         # without its own SE (a series too short to trust) a run is still off by about its bias at least
         row["F_%s_error_floor" % sp] = abs(bias) if row["F_%s_error" % sp] is None and bias is not None else None
     return row
@@ -417,13 +417,11 @@ def main(argv=None):
     for k in a.knobs:
         if k not in KNOBS:
             ap.error("unknown knob %s; the knobs: %s" % (k, ", ".join(KNOBS)))
-    given = preset_runs(ap, a)
+    a.preset_dirs = preset_runs(ap, a)
     a.reference_runs = reference_runs(ap, a)
     runs = plan(a)
     for r in runs:
         r["out"] = r.get("given_out") or os.path.join(a.out, "runs", r["flow"], tag_of(r["args"], r["launcher"]))
-        if r["role"] == "preset" and (r["flow"], r["label"]) in given:
-            r["out"], r["only_if_done"] = given[(r["flow"], r["label"])], True
     if a.dry_run:
         for r in runs:
             print("%-16s %-10s %-40s %s" % (r["flow"], r["knob"], r["label"] + (" seed %d" % r["seed"] if a.seeds > 1 else ""),
@@ -449,12 +447,13 @@ def main(argv=None):
     rows, ref_rows = [], {}
     for group in settings.values():
         r = dict(group[0][0], ref_out=ref_dirs.get(group[0][0]["flow"]), outs=[g[0]["out"] for g in group if g[1]])
+        r["is_reference"] = r["role"] == "reference" or r["ref_out"] in r["outs"]  # the reference's run, or a row reading it
         summaries = [g[1] for g in group if g[1]]
         row = measure(r, summaries, refs.get(r["flow"])) if summaries else dict(flow=r["flow"], knob=r["knob"], setting=r["label"])
         row["status"] = "; ".join(sorted(set(g[2] for g in group)))
         if len(summaries) < len(group):  # say so where a seed is missing: the row is then over fewer
             row["status"] += " (%d of %d seeds)" % (len(summaries), len(group))
-        if r["role"] != "reference" and r["ref_out"] in r["outs"]:
+        if r["is_reference"] and r["role"] != "reference":
             row["status"] += "; the reference's own run: no bias"
         row["jobs"], row["beside_other_work"] = measured_beside(r["outs"])
         moves = [m for x in summaries for m in x.get("path_moves", [])]
